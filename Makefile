@@ -1,0 +1,39 @@
+# `make run` and `make test` set everything up on a fresh Debian/Ubuntu machine with Python 3.11.
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+APT_PKGS := libusb-1.0-0 libgl1 libgomp1
+export LITELLM_LOCAL_MODEL_COST_MAP := True
+
+.PHONY: run test bench setup system-deps clean
+
+run: $(STAMP)
+	$(BIN)/avos $(ARGS)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+bench: $(STAMP)
+	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
+
+setup: $(STAMP)
+
+system-deps:
+	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing system packages:$$missing"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+$(STAMP): pyproject.toml | system-deps
+	@command -v $(PY) >/dev/null || { echo "error: $(PY) not found (Python 3.11 is required)"; exit 1; }
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	# compat mode puts the checkout on sys.path, so hydra_plugins/ and conf/ are found as they are
+	$(BIN)/pip install -q -e ".[dev]" --config-settings editable_mode=compat
+	touch $(STAMP)
+
+clean:
+	rm -rf $(VENV) outputs

@@ -1,0 +1,170 @@
+"""Config dataclasses of the core, validation of component nodes, and building components.
+
+A config node names its component (``name: citysim``); the rest of the node is validated
+against that component's ``Config`` dataclass, so an unknown key or a wrong type fails with
+a message naming the key. Every registered dataclass is also stored in Hydra's ConfigStore
+under ``schema/<kind>/<name>``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from avos_core import plugins
+from avos_core.errors import AvosError
+from avos_core.interfaces import LLM, Agent, Segmenter, Stage
+
+PROTOCOLS = ("strict", "reference")
+
+
+def result_neutral(default: Any = dataclasses.MISSING, *, default_factory: Any = dataclasses.MISSING) -> Any:
+    """A dataclass field that does not change results (excluded from the run fingerprint)."""
+    meta = {"affects_results": False}
+    if default_factory is not dataclasses.MISSING:
+        return field(default_factory=default_factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass
+class RunnerConfig:
+    """How episodes are run and judged."""
+
+    protocol: str = "strict"  # strict: the paper's rule; reference: the released code's early stop
+    success_radius: float = 20.0  # metres from the target for a success
+    step_limit: Optional[int] = None  # None: the scene record's step limit (CityAVOS: 40)
+    workers: int = result_neutral(1)  # episodes run in this many processes
+    concurrency: int = result_neutral(1)  # episodes run at once inside one worker (threads)
+    progress: bool = result_neutral(True)  # show the progress bar
+    save_trace: bool = result_neutral(True)  # store the per-step trace in results.jsonl
+    dump_visuals: bool = result_neutral(False)  # ask stages to write per-episode PNG / PLY dumps
+    max_episode_errors: Optional[int] = result_neutral(None)  # stop the run after this many errors
+    retry_errors: bool = result_neutral(False)  # on resume, run errored episodes again
+
+
+@dataclass
+class DatasetConfig:
+    """Filters every dataset accepts; a dataset's own Config subclasses this."""
+
+    name: str = ""
+    limit: Optional[int] = result_neutral(None)  # keep the first N tasks after the other filters
+    difficulty: list[str] = result_neutral(default_factory=list)  # easy / medium / hard
+    category: list[str] = result_neutral(default_factory=list)  # building, vehicle, shop, ...
+    scene: list[str] = result_neutral(default_factory=list)  # scene ids
+    ids: list[str] = result_neutral(default_factory=list)  # explicit task ids
+
+
+def _with_name(cls: type, name: str) -> type:
+    if any(f.name == "name" for f in dataclasses.fields(cls)):
+        return cls
+    return dataclasses.make_dataclass(cls.__name__, [("name", str, field(default=name))], bases=(cls,))
+
+
+def validate(kind: str, node: Any, where: str) -> tuple[type, Any]:
+    """The component class named by `node` and its config as a validated dataclass instance."""
+    if isinstance(node, (DictConfig, dict)):
+        data = OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else dict(node)
+    else:
+        raise AvosError(f"config {where} must be a mapping with a `name`, got {node!r}")
+    name = data.get("name")
+    if not name:
+        raise AvosError(f"config {where}.name is missing; valid: {', '.join(plugins.names(kind))}")
+    cls = plugins.get(kind, str(name))
+    schema = _with_name(cls.Config, cls.name)
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(schema), data)
+        return cls, OmegaConf.to_object(merged)
+    except OmegaConfBaseException as exc:
+        key = getattr(exc, "full_key", None) or getattr(exc, "key", None) or "?"
+        valid = ", ".join(f.name for f in dataclasses.fields(schema))
+        msg = str(exc).splitlines()[0]
+        raise AvosError(f"invalid config {where}.{key}: {msg} (valid keys of {kind} {name!r}: {valid})") from None
+
+
+def build(kind: str, node: Any, where: str, **deps: Any) -> Any:
+    cls, cfg = validate(kind, node, where)
+    return cls(cfg, **deps) if deps else cls(cfg)
+
+
+def build_agent(cfg: DictConfig, llm: Optional[LLM], segmenter: Optional[Segmenter]) -> Agent:
+    agent_cfg = cfg.agent
+    for stage in ("perceiver", "reasoner", "planner"):
+        if stage not in agent_cfg:
+            raise AvosError(f"config agent.{stage} is missing (use `name: none` for a stage the agent does not need)")
+    stages: list[Stage] = [
+        build(stage, agent_cfg[stage], f"agent.{stage}", llm=llm, segmenter=segmenter)
+        for stage in ("perceiver", "reasoner", "planner")
+    ]
+    return Agent(str(agent_cfg.get("name", "agent")), *stages)
+
+
+def runner_config(cfg: DictConfig) -> RunnerConfig:
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(RunnerConfig), cfg.get("runner", {}))
+        rc = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as exc:
+        key = getattr(exc, "full_key", None) or "?"
+        valid = ", ".join(f.name for f in dataclasses.fields(RunnerConfig))
+        raise AvosError(f"invalid config runner.{key}: {str(exc).splitlines()[0]} (valid keys: {valid})") from None
+    if rc.protocol not in PROTOCOLS:
+        raise AvosError(f"invalid config runner.protocol={rc.protocol!r}; valid: {', '.join(PROTOCOLS)}")
+    if rc.workers < 1 or rc.concurrency < 1:
+        raise AvosError("runner.workers and runner.concurrency must be >= 1")
+    return rc
+
+
+def _neutral_paths(cfg: DictConfig) -> set[str]:
+    out = {f"runner.{f.name}" for f in dataclasses.fields(RunnerConfig) if not f.metadata.get("affects_results", True)}
+    out |= {f"dataset.{f.name}" for f in dataclasses.fields(DatasetConfig) if not f.metadata.get("affects_results", True)}
+    for kind, path in (("simulator", "simulator"), ("dataset", "dataset"), ("segmenter", "segmenter"), ("llm", "llm"),
+                       ("perceiver", "agent.perceiver"), ("reasoner", "agent.reasoner"), ("planner", "agent.planner")):
+        node = OmegaConf.select(cfg, path)
+        if node is None or "name" not in node:
+            continue
+        try:
+            cls = plugins.get(kind, str(node.name))
+        except AvosError:
+            continue
+        if dataclasses.is_dataclass(cls.Config):
+            out |= {f"{path}.{f.name}" for f in dataclasses.fields(cls.Config) if not f.metadata.get("affects_results", True)}
+    return out
+
+
+def fingerprint(cfg: DictConfig) -> tuple[str, dict[str, Any]]:
+    """A hash of everything in the config that can change an episode's result."""
+    data = OmegaConf.to_container(cfg, resolve=True)
+    data.pop("hydra", None)
+    for path in _neutral_paths(cfg):
+        parent, _, leaf = path.rpartition(".")
+        node = data
+        for part in parent.split("."):
+            node = node.get(part, {}) if isinstance(node, dict) else {}
+        if isinstance(node, dict):
+            node.pop(leaf, None)
+    blob = json.dumps(data, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16], data
+
+
+def store_schemas() -> None:
+    """Put every registered component's Config dataclass into Hydra's ConfigStore."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    cs.store(group="schema", name="runner", node=RunnerConfig)
+    for kind in plugins.HOOK_OF_KIND:
+        for name in plugins.names(kind):
+            cls = plugins.get(kind, name)
+            cs.store(group=f"schema/{kind}", name=name, node=_with_name(cls.Config, cls.name))
+
+
+def as_list(value: Any) -> list[str]:
+    if value is None:
+        return []
+    if isinstance(value, (list, tuple, ListConfig)):
+        return [str(v) for v in value]
+    return [str(value)]

@@ -1,0 +1,42 @@
+"""Camera geometry shared by agents: back-projection (paper eq. 3) and swept-move checks."""
+from __future__ import annotations
+
+import numpy as np
+
+from avos_core.types import Intrinsics, Pose
+
+
+def pixel_rays(intr: Intrinsics, stride: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixel grid (v, u) and camera-frame rays with z = 1, subsampled by `stride`."""
+    v, u = np.mgrid[0:intr.height:stride, 0:intr.width:stride]
+    x = (u + 0.5 - intr.cx) / intr.fx
+    y = (v + 0.5 - intr.cy) / intr.fy
+    return v, u, np.stack([x, y, np.ones_like(x)], axis=-1)
+
+
+def backproject(depth: np.ndarray, intr: Intrinsics, pose: Pose, stride: int = 1,
+                max_depth: float = 100.0) -> tuple[np.ndarray, np.ndarray]:
+    """World points of valid depth pixels and their flat pixel indices.
+
+    Planar depth D(u, v) gives the camera point D * K^-1 [u, v, 1]; the pose's rotation and
+    position take it to the world. Pixels at or beyond `max_depth` (sky, clipped) are dropped.
+    """
+    v, u, rays = pixel_rays(intr, stride)
+    d = depth[::stride, ::stride][: v.shape[0], : v.shape[1]].astype(np.float64)
+    valid = np.isfinite(d) & (d > 0) & (d < max_depth - 1e-3)
+    cam = rays[valid] * d[valid][:, None]
+    world = cam @ pose.rotation().T + pose.position
+    flat = (v[valid] * intr.width + u[valid]).astype(np.int64)
+    return world, flat
+
+
+def segment_blocked(points: np.ndarray, start: np.ndarray, end: np.ndarray, clearance: float) -> bool:
+    """True when any point lies within `clearance` of the segment start -> end."""
+    if len(points) == 0:
+        return False
+    seg = np.asarray(end, float) - np.asarray(start, float)
+    length2 = float(seg @ seg)
+    rel = points - start
+    t = np.clip((rel @ seg) / length2, 0.0, 1.0) if length2 > 0 else np.zeros(len(points))
+    closest = start + t[:, None] * seg
+    return bool(np.any(np.sum((points - closest) ** 2, axis=1) < clearance * clearance))

@@ -1,0 +1,191 @@
+"""The six kinds of component, plus the dataset source and the per-episode memory.
+
+Every component class carries its registered `name` and a documented `Config` dataclass; the
+core validates a config node against that dataclass before calling the constructor.
+An agent is Perceiver -> Reasoner -> Planner sharing one `Memory`; a stage a method does not
+need is the registered no-op ``none``. Stages receive the Segmenter and the LLM; they never
+see the Simulator: what an agent knows arrives in its `TaskView` and its `Observation`s.
+"""
+from __future__ import annotations
+
+import abc
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any, ClassVar, Iterable, Optional, Sequence
+
+from avos_core.types import Action, Decision, Detections, Observation, StepOutcome, Task, TaskView
+
+
+@dataclass
+class NoConfig:
+    """A component without options."""
+
+
+class Component:
+    """Base of every pluggable component."""
+
+    name: ClassVar[str] = ""
+    Config: ClassVar[type] = NoConfig
+
+    def __init__(self, cfg: Any):
+        self.cfg = cfg
+
+
+class Simulator(Component, abc.ABC):
+    """A world the runner flies the UAV in."""
+
+    @abc.abstractmethod
+    def reset(self, task: Task) -> Observation:
+        """Load the task's scene, place the UAV at the start pose, return the first observation."""
+
+    @abc.abstractmethod
+    def step(self, action: Action) -> StepOutcome:
+        """Execute a move; a refused move leaves the UAV where it was and says why."""
+
+    @abc.abstractmethod
+    def target_visible(self) -> bool:
+        """Success oracle, for the runner only: is the target seen, unoccluded, in the current view?"""
+
+    def check_task(self, task: Task) -> Optional[str]:
+        """Why this simulator cannot run `task`, or None when it can."""
+        return None
+
+    def close(self) -> None:
+        """Release resources."""
+
+
+class Dataset(Component, abc.ABC):
+    """A source of tasks (a task file, a generated benchmark, ...)."""
+
+    @abc.abstractmethod
+    def load(self) -> list[Task]:
+        """All tasks, before the runner's filters."""
+
+
+class Segmenter(Component, abc.ABC):
+    """Image + text prompts -> masks, boxes, labels, scores."""
+
+    @abc.abstractmethod
+    def segment(self, obs: Observation, prompts: Sequence[str]) -> Detections:
+        """Detect the prompted classes in the observation."""
+
+    def vocabulary(self) -> list[str]:
+        """Every class this segmenter can name (used by the free-prompt mode)."""
+        return []
+
+
+class LLM(Component, abc.ABC):
+    """Answers typed queries (see `avos_core.queries`)."""
+
+    @abc.abstractmethod
+    def ask(self, query: Any, counters: Counter) -> Any:
+        """The typed answer to `query`; increments call / re-ask / fallback counters in `counters`."""
+
+    def check_ready(self) -> None:
+        """Raise AvosError when the LLM cannot work (e.g. a missing API key), before any episode."""
+
+    def close(self) -> None:
+        """Release resources."""
+
+
+class Memory:
+    """Per-episode state shared by an agent's stages (maps, advice, counters)."""
+
+    def __init__(self, task: TaskView):
+        self.task = task
+        self.counters: Counter = Counter()
+        self.step = 0
+        self.dump_dir = None  # a Path when the runner asks for visual dumps
+
+    def __repr__(self) -> str:
+        keys = ", ".join(k for k in vars(self) if k not in ("task", "counters"))
+        return f"Memory(task={self.task.id}, {keys})"
+
+
+class Stage(Component):
+    """Base of the three agent stages."""
+
+    def __init__(self, cfg: Any, llm: Optional[LLM] = None, segmenter: Optional[Segmenter] = None):
+        super().__init__(cfg)
+        self.llm = llm
+        self.segmenter = segmenter
+
+    def reset(self, task: TaskView, memory: Memory) -> None:
+        """Start a new episode."""
+
+    def finish(self, memory: Memory) -> None:
+        """The episode ended; write dumps to ``memory.dump_dir`` when it is set."""
+
+
+class Perceiver(Stage):
+    """Turns observations into memory (semantic maps, occupancy, ...)."""
+
+    name = "none"
+
+    def perceive(self, obs: Observation, memory: Memory) -> None:
+        """Update the memory from one observation (the registered ``none`` does nothing)."""
+
+
+class Reasoner(Stage):
+    """Turns memory into beliefs about where the target is (cognitive maps, scores, ...)."""
+
+    name = "none"
+
+    def reason(self, obs: Observation, memory: Memory) -> None:
+        """Update beliefs in the memory (the registered ``none`` does nothing)."""
+
+
+class Planner(Stage, abc.ABC):
+    """Chooses the next action and whether the target is identified."""
+
+    @abc.abstractmethod
+    def plan(self, obs: Observation, memory: Memory) -> Decision:
+        """The decision for this step; `Decision.target_identified` makes the agent stop."""
+
+
+class Agent:
+    """Perceiver -> Reasoner -> Planner over one Memory per episode."""
+
+    def __init__(self, name: str, perceiver: Perceiver, reasoner: Reasoner, planner: Planner):
+        self.name = name
+        self.perceiver, self.reasoner, self.planner = perceiver, reasoner, planner
+        self.memory: Optional[Memory] = None
+
+    def reset(self, task: TaskView) -> Memory:
+        if not isinstance(task, TaskView):
+            raise TypeError("agents receive a TaskView, never a Task")
+        self.memory = Memory(task)
+        for stage in (self.perceiver, self.reasoner, self.planner):
+            stage.reset(task, self.memory)
+        return self.memory
+
+    def finish(self) -> None:
+        assert self.memory is not None
+        for stage in (self.perceiver, self.reasoner, self.planner):
+            stage.finish(self.memory)
+
+    def act(self, obs: Observation) -> Decision:
+        mem = self.memory
+        assert mem is not None, "call reset() first"
+        self.perceiver.perceive(obs, mem)
+        self.reasoner.reason(obs, mem)
+        decision = self.planner.plan(obs, mem)
+        if decision.target_identified:
+            decision.action = Action.STOP
+        mem.step += 1
+        return decision
+
+
+KINDS: dict[str, type] = {
+    "simulator": Simulator,
+    "dataset": Dataset,
+    "segmenter": Segmenter,
+    "llm": LLM,
+    "perceiver": Perceiver,
+    "reasoner": Reasoner,
+    "planner": Planner,
+}
+
+
+def iter_kinds() -> Iterable[str]:
+    return KINDS.keys()

@@ -1,0 +1,70 @@
+"""The CityAVOS action model, shared by simulators (to move) and agents (to predict moves)."""
+from __future__ import annotations
+
+import numpy as np
+
+from avos_core.types import Action, Pose, SceneInfo, normalize_yaw
+
+TURN_DEG = 90.0
+
+
+def apply_action(pose: Pose, action: Action, step_x: float, step_z: float) -> Pose:
+    """The pose an action leads to, ignoring obstacles and bounds (Stop keeps the pose)."""
+    if action is Action.GO_UP:
+        return pose.moved(z=pose.z + step_z)
+    if action is Action.GO_DOWN:
+        return pose.moved(z=pose.z - step_z)
+    if action is Action.TURN_LEFT:
+        return pose.moved(yaw=normalize_yaw(pose.yaw + TURN_DEG))
+    if action is Action.TURN_RIGHT:
+        return pose.moved(yaw=normalize_yaw(pose.yaw - TURN_DEG))
+    offset = {Action.GO_FORWARD: 0.0, Action.GO_LEFT: TURN_DEG, Action.GO_RIGHT: -TURN_DEG}.get(action)
+    if offset is None:
+        return pose
+    h = np.radians(pose.yaw + offset)
+    return pose.moved(x=pose.x + step_x * float(np.cos(h)), y=pose.y + step_x * float(np.sin(h)))
+
+
+def predict(pose: Pose, action: Action, scene: SceneInfo) -> Pose:
+    """`apply_action` with the scene's step sizes."""
+    return apply_action(pose, action, scene.step_x, scene.step_z)
+
+
+def in_bounds_moves(pose: Pose, scene: SceneInfo) -> list[Action]:
+    """Move actions whose resulting pose stays inside the scene bounds."""
+    return [a for a in Action.moves() if scene.contains(predict(pose, a, scene))]
+
+
+def action_toward(pose: Pose, goal: np.ndarray, scene: SceneInfo, candidates: list[Action] | None = None) -> Action:
+    """The move that best approaches `goal`: turn when it lies behind, climb or descend to its height.
+
+    Among translations (forward, left, right, up, down) the one that most reduces the distance
+    to the goal wins; when the goal is behind the UAV (more than 135 degrees off the heading) a
+    turn toward it is preferred so that the camera can see where the UAV is going.
+    """
+    cands = candidates if candidates is not None else in_bounds_moves(pose, scene)
+    if not cands:
+        return Action.TURN_LEFT
+    delta = np.asarray(goal, float) - pose.position
+    horiz = float(np.hypot(delta[0], delta[1]))
+    if horiz > 1e-6:
+        bearing = normalize_yaw(np.degrees(np.arctan2(delta[1], delta[0])) - pose.yaw)
+        if abs(bearing) > 135.0:
+            turn = Action.TURN_LEFT if bearing > 0 else Action.TURN_RIGHT
+            if turn in cands:
+                return turn
+    best, best_d = None, float(np.linalg.norm(delta))
+    for a in cands:
+        if a in (Action.TURN_LEFT, Action.TURN_RIGHT):
+            continue
+        d = float(np.linalg.norm(np.asarray(goal, float) - predict(pose, a, scene).position))
+        if d < best_d - 1e-9:
+            best, best_d = a, d
+    if best is not None:
+        return best
+    if horiz > 1e-6:
+        bearing = normalize_yaw(np.degrees(np.arctan2(delta[1], delta[0])) - pose.yaw)
+        turn = Action.TURN_LEFT if bearing > 0 else Action.TURN_RIGHT
+        if turn in cands:
+            return turn
+    return cands[0]

@@ -1,0 +1,166 @@
+"""Plugin discovery and the component registry.
+
+Built-in plugins under ``plugins/`` are found through the ``avos`` entry point group like any
+third-party package. ``AVOS_LOAD_PLUGINS`` (comma-separated entry point names) limits which
+are loaded; set it to an empty string to load none.
+"""
+from __future__ import annotations
+
+import importlib.metadata as metadata
+import os
+import sys
+import traceback
+from dataclasses import dataclass, field
+from typing import Any
+
+import pluggy
+
+from avos_core import hookspecs
+from avos_core.errors import AvosError
+from avos_core.interfaces import KINDS, Component
+
+GROUP = "avos"
+HOOK_OF_KIND = {
+    "simulator": "register_simulators",
+    "dataset": "register_datasets",
+    "segmenter": "register_segmenters",
+    "llm": "register_llms",
+    "perceiver": "register_perceivers",
+    "reasoner": "register_reasoners",
+    "planner": "register_planners",
+}
+
+pm = pluggy.PluginManager(GROUP)
+pm.add_hookspecs(hookspecs)
+
+
+@dataclass
+class PluginInfo:
+    name: str
+    distribution: str
+    version: str
+    module: str
+    error: str | None = None
+    registers: dict[str, list[str]] = field(default_factory=dict)
+
+
+_loaded = False
+_plugins: dict[str, PluginInfo] = {}
+_registry: dict[str, dict[str, tuple[type, str]]] = {}
+
+
+def _allow_list() -> set[str] | None:
+    raw = os.environ.get("AVOS_LOAD_PLUGINS")
+    if raw is None:
+        return None
+    return {n.strip() for n in raw.split(",") if n.strip()}
+
+
+def load_plugins() -> None:
+    """Import every allowed entry point once; a plugin that fails to import is recorded, not fatal."""
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    allow = _allow_list()
+    for ep in sorted(metadata.entry_points(group=GROUP), key=lambda e: e.name):
+        if allow is not None and ep.name not in allow:
+            continue
+        dist = ep.dist.name if ep.dist else "?"
+        version = ep.dist.version if ep.dist else "?"
+        info = PluginInfo(ep.name, dist, version, ep.value)
+        _plugins[ep.name] = info
+        try:
+            module = ep.load()
+        except Exception as exc:  # any import failure must not take the other plugins down
+            info.error = f"{type(exc).__name__}: {exc}"
+            if os.environ.get("AVOS_DEBUG") == "1":
+                traceback.print_exc()
+            print(f"avos: warning: plugin {ep.name!r} ({ep.value}) failed to import: {info.error}", file=sys.stderr)
+            continue
+        if pm.is_registered(module):
+            continue
+        pm.register(module, name=ep.name)
+        _collect(ep.name, module)
+    if allow:
+        missing = allow - set(_plugins)
+        if missing:
+            known = sorted(e.name for e in metadata.entry_points(group=GROUP))
+            raise AvosError(f"AVOS_LOAD_PLUGINS names unknown plugin(s) {sorted(missing)}; installed: {known}")
+
+
+def register_plugin(module: Any, name: str) -> None:
+    """Register a plugin object directly (tests, notebooks); same effect as an entry point."""
+    load_plugins()
+    if name in _plugins:
+        raise AvosError(f"plugin {name!r} is already registered")
+    _plugins[name] = PluginInfo(name, "(direct)", "", getattr(module, "__name__", repr(module)))
+    pm.register(module, name=name)
+    _collect(name, module)
+
+
+def unregister_plugin(name: str) -> None:
+    info = _plugins.pop(name, None)
+    plugin = pm.unregister(name=name)
+    if info is None or plugin is None:
+        return
+    for kind, names in info.registers.items():
+        for n in names:
+            _registry.get(kind, {}).pop(n, None)
+
+
+def _collect(plugin_name: str, module: Any) -> None:
+    info = _plugins[plugin_name]
+    for kind, hook_name in HOOK_OF_KIND.items():
+        for impl in getattr(pm.hook, hook_name).get_hookimpls():
+            if impl.plugin_name != plugin_name:
+                continue
+
+            def register(cls: type, _kind: str = kind) -> None:
+                _register(plugin_name, _kind, cls)
+
+            impl.function(register=register)
+        names = [n for n, (_, owner) in _registry.get(kind, {}).items() if owner == plugin_name]
+        if names:
+            info.registers[kind] = sorted(names)
+
+
+def _register(plugin_name: str, kind: str, cls: type) -> None:
+    base = KINDS[kind]
+    if not (isinstance(cls, type) and issubclass(cls, base) and issubclass(cls, Component)):
+        raise AvosError(f"plugin {plugin_name!r} registered {cls!r} as a {kind}, but it is not a {base.__name__} subclass")
+    if not cls.name:
+        raise AvosError(f"plugin {plugin_name!r}: {cls.__name__} has no `name`")
+    table = _registry.setdefault(kind, {})
+    if cls.name in table and table[cls.name][1] != plugin_name:
+        raise AvosError(f"{kind} {cls.name!r} is registered by both {table[cls.name][1]!r} and {plugin_name!r}")
+    table[cls.name] = (cls, plugin_name)
+
+
+def get(kind: str, name: str) -> type:
+    """The registered class of `kind` called `name`, with an error listing the valid names."""
+    load_plugins()
+    if kind not in KINDS:
+        raise AvosError(f"unknown component kind {kind!r}; valid: {', '.join(KINDS)}")
+    table = _registry.get(kind, {})
+    if name not in table:
+        failed = [p.name for p in _plugins.values() if p.error]
+        hint = f" (plugins that failed to import: {', '.join(failed)})" if failed else ""
+        raise AvosError(f"unknown {kind} {name!r}; valid: {', '.join(sorted(table)) or '(none installed)'}{hint}")
+    return table[name][0]
+
+
+def names(kind: str) -> list[str]:
+    load_plugins()
+    return sorted(_registry.get(kind, {}))
+
+
+def plugins() -> list[PluginInfo]:
+    load_plugins()
+    return list(_plugins.values())
+
+
+def search_paths() -> list[str]:
+    """Hydra search-path entries contributed by plugins."""
+    load_plugins()
+    return [p for p in pm.hook.config_search_path() if p]

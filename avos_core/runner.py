@@ -1,0 +1,347 @@
+"""The episode runner: dataset -> episodes -> results.jsonl -> metrics.json / metrics.md."""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from avos_core import metrics as M
+from avos_core.config import DatasetConfig, RunnerConfig, as_list, build, build_agent, fingerprint, runner_config, validate
+from avos_core.errors import AvosError, BudgetExceeded
+from avos_core.interfaces import LLM, Agent, Simulator
+from avos_core.results import ResultsStore
+from avos_core.tasks import filter_tasks
+from avos_core.types import Action, EpisodeResult, StepRecord, Task, normalize_yaw
+
+REFERENCE_CONE_DEG = 120.0
+
+
+def reference_rule(pose_pos: np.ndarray, yaw: float, task: Task) -> bool:
+    """The released code's ground-truth early stop: target within 2*step_x and in a 120 degree cone ahead."""
+    delta = np.asarray(task.target_position, float) - pose_pos
+    if float(np.linalg.norm(delta)) > 2.0 * task.scene.step_x:
+        return False
+    if math.hypot(delta[0], delta[1]) < 1e-6:
+        return True
+    bearing = normalize_yaw(math.degrees(math.atan2(delta[1], delta[0])) - yaw)
+    return abs(bearing) <= REFERENCE_CONE_DEG / 2.0
+
+
+def run_episode(task: Task, sim: Simulator, agent: Agent, rc: RunnerConfig,
+                dump_root: Optional[Path] = None) -> EpisodeResult:
+    """Fly one episode to Stop or the step limit and judge it with the configured protocol."""
+    t0 = time.perf_counter()
+    target = np.asarray(task.target_position, float)
+    obs = sim.reset(task)
+    memory = agent.reset(task.view())
+    if dump_root is not None:
+        memory.dump_dir = dump_root / f"episode_{task.id}"
+        memory.dump_dir.mkdir(parents=True, exist_ok=True)
+    limit = rc.step_limit or task.scene.step_limit
+    steps, path, stopped, ruled = 0, 0.0, False, False
+    trace: list[dict[str, Any]] = []
+    while steps < limit:
+        decision = agent.act(obs)
+        steps += 1
+        before = obs.pose
+        moved, refused = False, None
+        if decision.action is Action.STOP:
+            stopped = True
+        else:
+            out = sim.step(decision.action)
+            obs, moved, refused = out.observation, out.moved, out.refused
+            path += float(np.linalg.norm(obs.pose.position - before.position))
+        p = obs.pose
+        if rc.save_trace:
+            trace.append(StepRecord(
+                t=steps, action=decision.action.value, pose=[p.x, p.y, p.z, p.yaw, p.pitch], moved=moved,
+                refused=refused, identified=decision.target_identified,
+                distance=float(np.linalg.norm(p.position - target)),
+                counters={k: float(v) for k, v in memory.counters.items()},
+            ).__dict__)
+        if stopped:
+            break
+        if rc.protocol == "reference" and reference_rule(p.position, p.yaw, task):
+            ruled = True
+            break
+    agent.finish()
+    final = float(np.linalg.norm(obs.pose.position - target))
+    visible = bool(sim.target_visible())
+    within = final <= rc.success_radius
+    if rc.protocol == "strict":
+        success = stopped and within and visible
+    else:
+        success = ruled or (stopped and within)
+    counters = {k: float(v) for k, v in memory.counters.items()}
+    counters["reference_rule_stop"] = float(ruled)
+    return EpisodeResult(
+        task_id=task.id, scene_id=task.scene.scene_id, difficulty=task.difficulty, category=task.category,
+        agent=agent.name, protocol=rc.protocol, success=bool(success), stopped=stopped, steps=steps,
+        path_length=path, optimal_path_length=task.optimal_path_length,
+        spl=M.spl(bool(success), task.optimal_path_length, path), final_distance=final,
+        target_visible_at_end=visible, counters=counters, wall_time_s=time.perf_counter() - t0, trace=trace,
+    )
+
+
+def error_result(task: Task, agent_name: str, rc: RunnerConfig, exc: BaseException) -> dict[str, Any]:
+    msg = f"{type(exc).__name__}: {exc}"
+    if os.environ.get("AVOS_DEBUG") == "1":
+        msg += "\n" + traceback.format_exc()
+    return EpisodeResult(
+        task_id=task.id, scene_id=task.scene.scene_id, difficulty=task.difficulty, category=task.category,
+        agent=agent_name, protocol=rc.protocol, success=False, stopped=False, steps=0, path_length=0.0,
+        optimal_path_length=task.optimal_path_length, spl=0.0, final_distance=float("nan"),
+        target_visible_at_end=False, counters={}, wall_time_s=0.0, error=msg,
+    ).to_dict()
+
+
+@dataclass
+class Worker:
+    """Everything one process needs to run episodes: a simulator and an agent per concurrent slot."""
+
+    cfg: DictConfig
+    rc: RunnerConfig
+    llm: Optional[LLM]
+    slots: list[tuple[Simulator, Agent]]
+    dump_root: Optional[Path]
+
+    @classmethod
+    def create(cls, cfg: DictConfig, run_dir: Optional[Path]) -> "Worker":
+        rc = runner_config(cfg)
+        llm = build("llm", cfg.llm, "llm") if "llm" in cfg and cfg.llm is not None else None
+        seg = build("segmenter", cfg.segmenter, "segmenter") if "segmenter" in cfg and cfg.segmenter is not None else None
+        slots = [(build("simulator", cfg.simulator, "simulator"), build_agent(cfg, llm, seg)) for _ in range(rc.concurrency)]
+        dump = (run_dir / "visuals") if (rc.dump_visuals and run_dir is not None) else None
+        return cls(cfg, rc, llm, slots, dump)
+
+    def run(self, tasks: list[Task], on_result: Callable[[dict[str, Any]], None], stop: threading.Event) -> None:
+        """Run `tasks` over the slots; `on_result` is called (serialised) as each one finishes."""
+        lock = threading.Lock()
+        pending = list(reversed(tasks))
+
+        def loop(slot: tuple[Simulator, Agent]) -> None:
+            sim, agent = slot
+            while not stop.is_set():
+                with lock:
+                    if not pending:
+                        return
+                    task = pending.pop()
+                try:
+                    rec = run_episode(task, sim, agent, self.rc, self.dump_root).to_dict()
+                except (KeyboardInterrupt, SystemExit):
+                    raise
+                except BudgetExceeded:
+                    stop.set()
+                    return
+                except Exception as exc:  # an episode that raises is recorded and the run goes on
+                    rec = error_result(task, agent.name, self.rc, exc)
+                with lock:
+                    on_result(rec)
+
+        if len(self.slots) == 1:
+            loop(self.slots[0])
+            return
+        with cf.ThreadPoolExecutor(len(self.slots)) as ex:
+            for f in [ex.submit(loop, s) for s in self.slots]:
+                f.result()
+
+    def close(self) -> None:
+        for sim, _ in self.slots:
+            sim.close()
+        if self.llm is not None:
+            self.llm.close()
+
+
+_worker: Optional[Worker] = None
+
+
+def _init_process(cfg_yaml: str, run_dir: str) -> None:
+    global _worker
+    from avos_core import plugins
+
+    plugins.load_plugins()
+    _worker = Worker.create(OmegaConf.create(cfg_yaml), Path(run_dir))
+
+
+def _run_in_process(tasks: list[Task]) -> list[dict[str, Any]]:
+    assert _worker is not None
+    out: list[dict[str, Any]] = []
+    _worker.run(tasks, out.append, threading.Event())
+    return out
+
+
+def validate_config(cfg: DictConfig) -> None:
+    """Check every component node against its Config dataclass before anything runs."""
+    nodes = [("simulator", "simulator"), ("dataset", "dataset"), ("segmenter", "segmenter"), ("llm", "llm"),
+             ("perceiver", "agent.perceiver"), ("reasoner", "agent.reasoner"), ("planner", "agent.planner")]
+    for kind, path in nodes:
+        node = OmegaConf.select(cfg, path)
+        if node is None:
+            if kind in ("segmenter", "llm"):
+                continue
+            raise AvosError(f"config {path} is missing")
+        validate(kind, node, path)
+    cls, llm_cfg = (validate("llm", cfg.llm, "llm") if cfg.get("llm") is not None else (None, None))
+    if cls is not None:
+        cls(llm_cfg).check_ready()
+
+
+def select_tasks(cfg: DictConfig) -> list[Task]:
+    dataset = build("dataset", cfg.dataset, "dataset")
+    dc: DatasetConfig = dataset.cfg
+    tasks = dataset.load()
+    return filter_tasks(tasks, limit=dc.limit, difficulty=as_list(dc.difficulty), category=as_list(dc.category),
+                        scene=as_list(dc.scene), ids=as_list(dc.ids))
+
+
+def run(cfg: DictConfig, run_dir: Path, console=None) -> dict[str, Any]:
+    """Run every selected task not yet in `run_dir`'s results, then write the metrics."""
+    from rich.console import Console
+
+    console = console or Console(stderr=True)
+    rc = runner_config(cfg)
+    validate_config(cfg)
+    tasks = select_tasks(cfg)
+    fp, cfg_data = fingerprint(cfg)
+    store = ResultsStore(run_dir, fp, cfg_data)
+    if rc.retry_errors:
+        store.drop_errors()
+    done = store.done_ids()
+    todo = [t for t in tasks if t.id not in done]
+    probe = build("simulator", cfg.simulator, "simulator")
+    try:
+        for t in todo:
+            why = probe.check_task(t)
+            if why:
+                raise AvosError(f"simulator {cfg.simulator.name!r} cannot run task {t.id}: {why}")
+    finally:
+        probe.close()
+    selected = {t.id for t in tasks}
+    prior = [r for r in store.records if r["task_id"] in selected]
+    console.print(f"[bold]avos[/] {len(tasks)} tasks selected, {len(prior)} already done, {len(todo)} to run -> {run_dir}")
+
+    stats = {"done": len(prior), "succ": sum(bool(r["success"]) for r in prior), "err": 0}
+
+    def record(rec: dict[str, Any]) -> None:
+        store.append(rec)
+        stats["done"] += 1
+        stats["succ"] += bool(rec["success"])
+        stats["err"] += bool(rec.get("error"))
+        if rc.max_episode_errors is not None and stats["err"] >= rc.max_episode_errors:
+            stop.set()
+
+    stop = threading.Event()
+    started = time.perf_counter()
+    with _progress(console, rc.progress and todo, len(tasks), len(prior)) as advance:
+        def on_result(rec: dict[str, Any]) -> None:
+            record(rec)
+            advance(stats)
+
+        if not todo:
+            pass
+        elif rc.workers == 1:
+            worker = Worker.create(cfg, run_dir)
+            try:
+                worker.run(todo, on_result, stop)
+            finally:
+                worker.close()
+        else:
+            _run_pool(cfg, run_dir, rc, todo, on_result, stop)
+    elapsed = time.perf_counter() - started
+    records = [r for r in store.records if r["task_id"] in selected]
+    result = write_metrics(run_dir, records, str(cfg.agent.get("name", "agent")), console)
+    result["wall_time_s"] = elapsed
+    missing = len(tasks) - len(records)
+    if missing:
+        console.print(f"[yellow]run stopped early: {missing} task(s) not run; re-run with hydra.run.dir={run_dir} to resume[/]")
+    if stats["err"] or result["n_errors"]:
+        console.print(f"[red]{result['n_errors']} episode(s) ended with an error[/] (see the `error` field in results.jsonl)")
+    return result
+
+
+def _run_pool(cfg: DictConfig, run_dir: Path, rc: RunnerConfig, todo: list[Task],
+              on_result: Callable[[dict[str, Any]], None], stop: threading.Event) -> None:
+    cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+    chunk = max(1, rc.concurrency)
+    batches = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
+    ctx = mp.get_context("spawn")
+    with cf.ProcessPoolExecutor(rc.workers, mp_context=ctx, initializer=_init_process,
+                                initargs=(cfg_yaml, str(run_dir))) as ex:
+        futures = {ex.submit(_run_in_process, b): b for b in batches}
+        try:
+            for f in cf.as_completed(futures):
+                try:
+                    recs = f.result()
+                except Exception as exc:  # a worker that died: its episodes are recorded as errors
+                    recs = [error_result(t, str(cfg.agent.get("name", "agent")), rc, exc) for t in futures[f]]
+                for rec in recs:
+                    on_result(rec)
+                if stop.is_set():
+                    for g in futures:
+                        g.cancel()
+                    break
+        except KeyboardInterrupt:
+            for g in futures:
+                g.cancel()
+            raise
+
+
+class _progress:
+    """A rich progress bar with episodes done, running SR and ETA (silent when disabled)."""
+
+    def __init__(self, console, enabled: Any, total: int, done: int):
+        self.console, self.enabled, self.total, self.done0 = console, bool(enabled), total, done
+        self.bar = None
+
+    def __enter__(self) -> Callable[[dict[str, Any]], None]:
+        if not self.enabled:
+            return lambda stats: None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        self.bar = Progress(TextColumn("episodes"), BarColumn(), MofNCompleteColumn(), TextColumn("SR {task.fields[sr]}"),
+                            TextColumn("errors {task.fields[err]}"), TimeElapsedColumn(), TextColumn("ETA"),
+                            TimeRemainingColumn(), console=self.console, transient=False)
+        self.bar.start()
+        tid = self.bar.add_task("run", total=self.total, completed=self.done0, sr="-", err=0)
+
+        def advance(stats: dict[str, Any]) -> None:
+            sr = f"{100.0 * stats['succ'] / stats['done']:.1f}%" if stats["done"] else "-"
+            self.bar.update(tid, completed=stats["done"], sr=sr, err=stats["err"])
+
+        return advance
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def write_metrics(run_dir: Path, records: list[dict[str, Any]], label: str, console=None) -> dict[str, Any]:
+    """metrics.json and metrics.md of one run, and the Table 2 row on the console."""
+    m = M.compute(records)
+    m["agent"] = label
+    (run_dir / "metrics.json").write_text(json.dumps(m, indent=2, default=str))
+    counters = sorted(m["groups"]["total"].get("counters", {}))
+    shown = [c for c in counters if c in ("N_theta",)]
+    md = [f"# {label}", "", f"protocol: {m['protocol']}; episodes: {m['n_episodes']}; errors: {m['n_errors']}", "",
+          M.render([(label, m)], "md", shown), "", "## Per category", ""]
+    md.append("| category | n | SR | MSS | SPL | NE |\n|---|---|---|---|---|---|")
+    for c, s in m["by_category"].items():
+        md.append(f"| {c} | {s['n']} | " + " | ".join(M._fmt(s[k]) for k in M.COLUMNS) + " |")
+    md += ["", "## Agent counters (mean per episode)", ""]
+    md += [f"- {k}: {v:.3f}" for k, v in m["groups"]["total"].get("counters", {}).items()]
+    (run_dir / "metrics.md").write_text("\n".join(md) + "\n")
+    if console is not None:
+        console.print(M.rich_table([(label, m)], f"{label} ({m['protocol']} protocol, {m['n_episodes']} episodes)", shown))
+    return m

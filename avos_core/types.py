@@ -1,0 +1,295 @@
+"""Data that flows between the simulator, the runner and the agent stages.
+
+World frame: ENU metres (x east, y north, z up, z = 0 on the ground). Yaw is in degrees,
+0 faces +x and positive yaw turns left (counter-clockwise seen from above). Camera pitch is
+in degrees, negative looks down. The camera frame is OpenCV's (x right, y down, z forward).
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any, Optional
+
+import numpy as np
+
+
+class Action(enum.Enum):
+    """The CityAVOS action set, in the released code's order."""
+
+    GO_UP = "Go Up"
+    GO_DOWN = "Go Down"
+    TURN_LEFT = "Turn Left"
+    TURN_RIGHT = "Turn Right"
+    GO_FORWARD = "Go Forward"
+    GO_LEFT = "Go Left"
+    GO_RIGHT = "Go Right"
+    STOP = "Stop"
+
+    @classmethod
+    def moves(cls) -> tuple["Action", ...]:
+        return tuple(a for a in cls if a is not cls.STOP)
+
+    @classmethod
+    def from_name(cls, text: str) -> "Action":
+        key = " ".join(text.replace("_", " ").split()).lower()
+        for a in cls:
+            if a.value.lower() == key or a.name.lower() == key.replace(" ", "_"):
+                return a
+        raise ValueError(f"unknown action {text!r}; valid: {', '.join(a.value for a in cls)}")
+
+
+@dataclass(frozen=True)
+class Pose:
+    """UAV camera pose in the world frame (see module docstring)."""
+
+    x: float
+    y: float
+    z: float
+    yaw: float = 0.0
+    pitch: float = 0.0
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.z], dtype=np.float64)
+
+    def heading(self) -> np.ndarray:
+        """Unit vector of the horizontal heading."""
+        r = math.radians(self.yaw)
+        return np.array([math.cos(r), math.sin(r), 0.0])
+
+    def rotation(self) -> np.ndarray:
+        """World-from-camera rotation; columns are the camera's x (right), y (down), z (forward)."""
+        yw, pt = math.radians(self.yaw), math.radians(self.pitch)
+        fwd = np.array([math.cos(pt) * math.cos(yw), math.cos(pt) * math.sin(yw), math.sin(pt)])
+        right = np.array([math.sin(yw), -math.cos(yw), 0.0])
+        down = np.cross(fwd, right)
+        return np.stack([right, down, fwd], axis=1)
+
+    def moved(self, **changes: float) -> "Pose":
+        return replace(self, **changes)
+
+
+def normalize_yaw(yaw: float) -> float:
+    """Map an angle in degrees into (-180, 180]."""
+    y = math.fmod(yaw, 360.0)
+    if y <= -180.0:
+        y += 360.0
+    elif y > 180.0:
+        y -= 360.0
+    return y
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole camera; the paper's defaults (640x480, fx = fy = 320: 90 degree HFOV)."""
+
+    width: int = 640
+    height: int = 480
+    fx: float = 320.0
+    fy: float = 320.0
+    cx: float = 320.0
+    cy: float = 240.0
+
+    def matrix(self) -> np.ndarray:
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1]], dtype=np.float64)
+
+    def scaled(self, width: int, height: int) -> "Intrinsics":
+        sx, sy = width / self.width, height / self.height
+        return Intrinsics(width, height, self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy)
+
+
+@dataclass(frozen=True)
+class SceneInfo:
+    """What an agent may know about a scene: its bounds, step sizes and map cell sizes."""
+
+    scene_id: str
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    z_min: float
+    z_max: float
+    step_x: float = 10.0
+    step_z: float = 5.0
+    step_limit: int = 40
+    x_interval: float = 5.0
+    z_interval: float = 5.0
+    x_interval_s: float = 1.0
+    z_interval_s: float = 1.0
+
+    @property
+    def bounds_min(self) -> np.ndarray:
+        return np.array([self.x_min, self.y_min, self.z_min], dtype=np.float64)
+
+    @property
+    def bounds_max(self) -> np.ndarray:
+        return np.array([self.x_max, self.y_max, self.z_max], dtype=np.float64)
+
+    def contains(self, p: np.ndarray | Pose) -> bool:
+        q = p.position if isinstance(p, Pose) else np.asarray(p, dtype=np.float64)
+        return bool(np.all(q >= self.bounds_min - 1e-6) and np.all(q <= self.bounds_max + 1e-6))
+
+    @property
+    def area_m2(self) -> float:
+        return (self.x_max - self.x_min) * (self.y_max - self.y_min)
+
+
+DIFFICULTIES = ("easy", "medium", "hard")
+CATEGORIES = ("building", "vehicle", "shop", "billboard", "sign", "facility")
+
+
+@dataclass(frozen=True)
+class TaskView:
+    """The agent's view of a task: everything a UAV is told, never where the target is."""
+
+    id: str
+    scene: SceneInfo
+    difficulty: str
+    target_image_path: str
+    target_text: str
+    start_pose: Pose
+    category: Optional[str] = None
+
+    def load_target_image(self) -> np.ndarray:
+        """The target image as RGB uint8 (format detected from content, not the file name)."""
+        from avos_core.images import read_rgb
+
+        return read_rgb(self.target_image_path)
+
+
+@dataclass(frozen=True)
+class Task:
+    """A CityAVOS task G = (id, scene, difficulty, image, text, target position, start pose)."""
+
+    id: str
+    scene: SceneInfo
+    difficulty: str
+    target_image_path: str
+    target_text: str
+    target_position: tuple[float, float, float]
+    start_pose: Pose
+    category: Optional[str] = None
+    optimal_path_length: Optional[float] = None
+    source: str = ""
+    extras: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
+
+    def view(self) -> TaskView:
+        return TaskView(
+            id=self.id,
+            scene=self.scene,
+            difficulty=self.difficulty,
+            target_image_path=self.target_image_path,
+            target_text=self.target_text,
+            start_pose=self.start_pose,
+            category=self.category,
+        )
+
+
+@dataclass
+class Segmentation:
+    """The simulator's segmentation channel: per-pixel instance id and class id (-1 = none)."""
+
+    instance: np.ndarray  # HxW int32
+    semantic: np.ndarray  # HxW int32, index into `classes`
+    classes: tuple[str, ...]
+
+
+@dataclass
+class Observation:
+    """One sensor reading: RGB uint8 HxWx3, planar depth float32 metres, pose, intrinsics."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    pose: Pose
+    intrinsics: Intrinsics
+    segmentation: Optional[Segmentation] = None
+    max_depth: float = 100.0
+
+
+@dataclass
+class Detections:
+    """What a segmenter returns (Grounded-SAM style): masks, boxes, labels, scores."""
+
+    masks: np.ndarray  # N x H x W bool
+    boxes: np.ndarray  # N x 4 float (x0, y0, x1, y1)
+    labels: list[str]
+    scores: np.ndarray  # N float
+
+    @classmethod
+    def empty(cls, height: int, width: int) -> "Detections":
+        return cls(np.zeros((0, height, width), bool), np.zeros((0, 4)), [], np.zeros(0))
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def label_image(self, classes: list[str]) -> np.ndarray:
+        """HxW int32 image of indices into `classes` (-1 where nothing was detected).
+
+        Later detections overwrite earlier ones where masks overlap, so callers sort by score.
+        """
+        out = np.full(self.masks.shape[1:], -1, np.int32)
+        index = {c: i for i, c in enumerate(classes)}
+        for mask, label in zip(self.masks, self.labels):
+            if label in index:
+                out[mask] = index[label]
+        return out
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What the simulator reports after an action."""
+
+    observation: Observation
+    moved: bool
+    refused: Optional[str] = None  # "collision" or "out_of_bounds" when the move was refused
+
+
+@dataclass
+class Decision:
+    """What an agent decides in one step."""
+
+    action: Action
+    target_identified: bool = False
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class StepRecord:
+    """One line of the per-step trace stored with an episode."""
+
+    t: int
+    action: str
+    pose: list[float]
+    moved: bool
+    refused: Optional[str]
+    identified: bool
+    distance: float
+    counters: dict[str, float]
+
+
+@dataclass
+class EpisodeResult:
+    """A finished (or failed) episode, as written to results.jsonl."""
+
+    task_id: str
+    scene_id: str
+    difficulty: str
+    category: Optional[str]
+    agent: str
+    protocol: str
+    success: bool
+    stopped: bool
+    steps: int
+    path_length: float
+    optimal_path_length: Optional[float]
+    spl: float
+    final_distance: float
+    target_visible_at_end: bool
+    counters: dict[str, float]
+    wall_time_s: float
+    error: Optional[str] = None
+    trace: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)

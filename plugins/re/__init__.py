@@ -1,0 +1,82 @@
+"""RE baseline: a random feasible action each step, and the no-op stages every agent can use."""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from avos_core.geometry import backproject, segment_blocked
+from avos_core.hookspecs import hookimpl
+from avos_core.interfaces import Memory, Perceiver, Planner, Reasoner
+from avos_core.motion import in_bounds_moves, predict
+from avos_core.types import Action, Decision, Observation, TaskView
+
+
+def episode_rng(seed: int, task_id: str) -> np.random.Generator:
+    """A generator that depends only on the configured seed and the task id."""
+    digest = hashlib.sha256(f"{seed}:{task_id}".encode()).digest()
+    return np.random.default_rng(int.from_bytes(digest[:8], "little"))
+
+
+@dataclass
+class RandomConfig:
+    """Options of the RE planner."""
+
+    seed: int = 0  # episode randomness = f(seed, task id)
+    clearance: float = 1.5  # metres kept from any point seen in the current depth image
+    depth_stride: int = 8  # back-project every n-th pixel for the obstacle check
+
+
+class RandomPlanner(Planner):
+    """Picks a random move among those inside the scene bounds and not into a seen obstacle."""
+
+    name = "random"
+    Config = RandomConfig
+
+    def reset(self, task: TaskView, memory: Memory) -> None:
+        self.rng = episode_rng(self.cfg.seed, task.id)
+        self.scene = task.scene
+
+    def feasible(self, obs: Observation) -> list[Action]:
+        pts, _ = backproject(obs.depth, obs.intrinsics, obs.pose, self.cfg.depth_stride, obs.max_depth)
+        start = obs.pose.position
+        out = []
+        for a in in_bounds_moves(obs.pose, self.scene):
+            end = predict(obs.pose, a, self.scene).position
+            if a in (Action.TURN_LEFT, Action.TURN_RIGHT) or not segment_blocked(pts, start, end, self.cfg.clearance):
+                out.append(a)
+        return out
+
+    def plan(self, obs: Observation, memory: Memory) -> Decision:
+        options = self.feasible(obs) or [Action.TURN_LEFT]
+        action = options[int(self.rng.integers(len(options)))]
+        memory.counters["infeasible_moves"] += len(Action.moves()) - len(options)
+        return Decision(action)
+
+
+class NoPerceiver(Perceiver):
+    """The explicit no-op perception stage."""
+
+    name = "none"
+
+
+class NoReasoner(Reasoner):
+    """The explicit no-op reasoning stage."""
+
+    name = "none"
+
+
+@hookimpl
+def register_planners(register):
+    register(RandomPlanner)
+
+
+@hookimpl
+def register_perceivers(register):
+    register(NoPerceiver)
+
+
+@hookimpl
+def register_reasoners(register):
+    register(NoReasoner)

@@ -1,0 +1,2 @@
+name: boxes_tasks
+path: ${oc.env:AVOS_TEST_TASKS}

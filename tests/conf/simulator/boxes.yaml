@@ -1,0 +1,3 @@
+name: boxes
+width: 64
+height: 48
