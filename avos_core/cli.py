@@ -61,19 +61,78 @@ def check_overrides(args: list[str]) -> None:
                 _fail(f"unknown option {key}={v}; valid {key} options: {', '.join(valid) or '(none)'}")
 
 
+COMPONENT_NODES = {"simulator": "simulator", "dataset": "dataset", "segmenter": "segmenter", "llm": "llm",
+                   "agent.perceiver": "perceiver", "agent.reasoner": "reasoner", "agent.planner": "planner"}
+
+
+def _compose(overrides: list[str]) -> Any:
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(version_base=None, config_dir=str(CONF_DIR)):
+        return compose(config_name="config", overrides=overrides)
+
+
+def complete_overrides(args: list[str]) -> list[str]:
+    """Let `node.field=v` set any documented field of a component, also one its YAML omits.
+
+    Such an override becomes `++node.field=v`; a field the component's Config does not have
+    fails on one line listing the valid fields.
+    """
+    import dataclasses
+
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from avos_core import config, plugins
+
+    def plain(a: str) -> bool:
+        return "=" in a and not a.startswith(("-", "+", "~", "hydra.", "hydra/")) and "." in a.partition("=")[0]
+
+    candidates = [a for a in args if plain(a)]
+    if not candidates:
+        return args
+    base = [a for a in args if not a.startswith("-") and not plain(a) and not a.lstrip("+~").startswith(("hydra.", "hydra/"))]
+    # a sweep's first choice stands for the sweep: the check is about key names, not values
+    base = [a.split(",")[0] if a.partition("=")[0].lstrip("+~") in AVOS_GROUPS else a for a in base]
+    try:
+        cfg = _compose(base)
+    except (HydraException, OmegaConfBaseException):
+        return args  # precompose reports the real problem
+    out = []
+    for a in args:
+        key = a.partition("=")[0]
+        node_path, _, leaf = key.rpartition(".")
+        if not plain(a) or node_path not in COMPONENT_NODES or OmegaConf.select(cfg, key, default=None) is not None \
+                or leaf in (OmegaConf.select(cfg, node_path, default=None) or {}):
+            out.append(a)
+            continue
+        node = OmegaConf.select(cfg, node_path)
+        name = node.get("name") if node is not None else None
+        if not name:
+            out.append(a)
+            continue
+        cls = plugins.get(COMPONENT_NODES[node_path], str(name))
+        fields = [f.name for f in dataclasses.fields(config._with_name(cls.Config, cls.name))]
+        if leaf not in fields:
+            _fail(f"unknown key {key}; valid keys of {COMPONENT_NODES[node_path]} {name!r}: {', '.join(fields)}")
+        out.append("++" + a)
+    return out
+
+
 def precompose(args: list[str]) -> None:
     """Compose once before Hydra runs, so a bad override fails on one line (single runs only)."""
     if any(a in ("-m", "--multirun") or a.startswith(("--help", "-h", "--hydra-help", "--info", "--cfg", "-c", "--shell"))
            for a in args):
         return
-    from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     overrides = [a for a in args if not a.startswith("-") and not a.lstrip("+~").startswith(("hydra.", "hydra/"))]
     try:
-        with initialize_config_dir(version_base=None, config_dir=str(CONF_DIR)):
-            compose(config_name="config", overrides=overrides)
+        _compose(overrides)
     except (HydraException, OmegaConfBaseException) as exc:
         lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip() and not ln.strip().startswith(("full_key", "object_type"))]
         _fail("; ".join(lines))
@@ -109,6 +168,7 @@ def main() -> None:
         plugins.load_plugins()
         config.store_schemas()
         check_overrides(sys.argv[1:])
+        sys.argv[1:] = complete_overrides(sys.argv[1:])
         precompose(sys.argv[1:])
     except AvosError as exc:
         _fail(str(exc))

@@ -53,10 +53,10 @@ class DatasetConfig:
 
     name: str = ""
     limit: Optional[int] = result_neutral(None)  # keep the first N tasks after the other filters
-    difficulty: list[str] = result_neutral(default_factory=list)  # easy / medium / hard
-    category: list[str] = result_neutral(default_factory=list)  # building, vehicle, shop, ...
-    scene: list[str] = result_neutral(default_factory=list)  # scene ids
-    ids: list[str] = result_neutral(default_factory=list)  # explicit task ids
+    difficulty: Any = result_neutral(default_factory=list)  # easy / medium / hard: one value or a list
+    category: Any = result_neutral(default_factory=list)  # building, vehicle, shop, ...: one value or a list
+    scene: Any = result_neutral(default_factory=list)  # scene ids: one value or a list
+    ids: Any = result_neutral(default_factory=list)  # explicit task ids: one value or a list
 
 
 def _with_name(cls: type, name: str) -> type:

@@ -99,6 +99,11 @@ def register_plugin(module: Any, name: str) -> None:
     _collect(name, module)
 
 
+def direct_plugins() -> list[tuple[str, str]]:
+    """(name, module) of the plugins registered with `register_plugin`, for worker processes."""
+    return [(i.name, i.module) for i in _plugins.values() if i.distribution == "(direct)"]
+
+
 def unregister_plugin(name: str) -> None:
     info = _plugins.pop(name, None)
     plugin = pm.unregister(name=name)

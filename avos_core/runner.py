@@ -18,6 +18,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from avos_core import metrics as M
+from avos_core import plugins
 from avos_core.config import DatasetConfig, RunnerConfig, as_list, build, build_agent, fingerprint, runner_config, validate
 from avos_core.errors import AvosError, BudgetExceeded
 from avos_core.interfaces import LLM, Agent, Simulator
@@ -102,7 +103,7 @@ def error_result(task: Task, agent_name: str, rc: RunnerConfig, exc: BaseExcepti
     return EpisodeResult(
         task_id=task.id, scene_id=task.scene.scene_id, difficulty=task.difficulty, category=task.category,
         agent=agent_name, protocol=rc.protocol, success=False, stopped=False, steps=0, path_length=0.0,
-        optimal_path_length=task.optimal_path_length, spl=0.0, final_distance=float("nan"),
+        optimal_path_length=task.optimal_path_length, spl=0.0, final_distance=None,
         target_visible_at_end=False, counters={}, wall_time_s=0.0, error=msg,
     ).to_dict()
 
@@ -167,11 +168,18 @@ class Worker:
 _worker: Optional[Worker] = None
 
 
-def _init_process(cfg_yaml: str, run_dir: str) -> None:
+def _init_process(cfg_yaml: str, run_dir: str, direct: list[tuple[str, str]], path: list[str]) -> None:
     global _worker
+    import importlib
+    import sys
+
     from avos_core import plugins
 
+    sys.path[:] = path + [p for p in sys.path if p not in path]
     plugins.load_plugins()
+    for name, module in direct:  # plugins the parent registered by hand come along
+        if name not in {i.name for i in plugins.plugins()}:
+            plugins.register_plugin(importlib.import_module(module), name)
     _worker = Worker.create(OmegaConf.create(cfg_yaml), Path(run_dir))
 
 
@@ -278,7 +286,7 @@ def _run_pool(cfg: DictConfig, run_dir: Path, rc: RunnerConfig, todo: list[Task]
     batches = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
     ctx = mp.get_context("spawn")
     with cf.ProcessPoolExecutor(rc.workers, mp_context=ctx, initializer=_init_process,
-                                initargs=(cfg_yaml, str(run_dir))) as ex:
+                                initargs=(cfg_yaml, str(run_dir), plugins.direct_plugins(), list(sys.path))) as ex:
         futures = {ex.submit(_run_in_process, b): b for b in batches}
         try:
             for f in cf.as_completed(futures):

@@ -284,7 +284,7 @@ class EpisodeResult:
     path_length: float
     optimal_path_length: Optional[float]
     spl: float
-    final_distance: float
+    final_distance: Optional[float]  # None for an episode that ended with an error
     target_visible_at_end: bool
     counters: dict[str, float]
     wall_time_s: float

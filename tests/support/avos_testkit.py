@@ -3,6 +3,7 @@ segmentation, rendered with numpy ray-box intersection. Registered as the plugin
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import numpy as np
 
 from avos_core.geometry import pixel_rays
 from avos_core.hookspecs import hookimpl
-from avos_core.config import DatasetConfig
+from avos_core.config import DatasetConfig, result_neutral
 from avos_core.interfaces import Dataset, Simulator
 from avos_core.motion import predict
 from avos_core.tasks import load_task_file
@@ -32,7 +33,8 @@ class BoxesConfig:
     width: int = 64
     height: int = 48
     min_target_pixels: int = 3
-    fail_on_task: str = ""  # raise in reset() for this task id (tests the error path)
+    fail_on_task: str = result_neutral("")  # raise in reset() for this task id (tests the error path)
+    delay_s: float = result_neutral(0.0)  # sleep per step (lets tests kill a run mid-way)
 
 
 class BoxesSim(Simulator):
@@ -92,6 +94,8 @@ class BoxesSim(Simulator):
         return False
 
     def step(self, action: Action) -> StepOutcome:
+        if self.cfg.delay_s:
+            time.sleep(self.cfg.delay_s)
         new = predict(self.pose, action, self.task.scene)
         if not self.task.scene.contains(new):
             return StepOutcome(self.observe(), False, "out_of_bounds")

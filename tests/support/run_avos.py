@@ -8,5 +8,6 @@ import avos_testkit  # noqa: E402
 
 from avos_core import cli, plugins  # noqa: E402
 
-plugins.register_plugin(avos_testkit, "testkit")
-cli.main()
+if __name__ == "__main__":  # worker processes re-import this file (spawn)
+    plugins.register_plugin(avos_testkit, "testkit")
+    cli.main()

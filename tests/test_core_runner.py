@@ -1,0 +1,105 @@
+"""The episode runner end to end on the boxes world: results, metrics, resume, refusal to mix."""
+import json
+import os
+import signal
+import subprocess
+import time
+
+from conftest import BOXES_ARGS, ROOT, avos_cmd, read_jsonl, run_avos
+
+
+def test_run_writes_results_and_metrics(boxes_tasks, tmp_path):
+    out = tmp_path / "run"
+    p = run_avos(*BOXES_ARGS, f"hydra.run.dir={out}", tasks=boxes_tasks, check=True)
+    recs = read_jsonl(out / "results.jsonl")
+    assert sorted(r["task_id"] for r in recs) == [str(i) for i in range(1, 7)]
+    for r in recs:
+        assert r["protocol"] == "strict" and r["agent"] == "re"
+        assert 1 <= r["steps"] <= 12  # the scene's step_all
+        assert len(r["trace"]) == r["steps"]
+        assert r["trace"][0]["action"] in {"Go Up", "Go Down", "Turn Left", "Turn Right", "Go Forward", "Go Left",
+                                           "Go Right", "Stop"}
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["n_episodes"] == 6 and m["groups"]["total"]["n"] == 6
+    assert {"easy", "medium", "hard", "total"} <= set(m["groups"])
+    assert (out / "metrics.md").read_text().startswith("# re")
+    assert "Total SR" in p.stderr + p.stdout or "total" in (p.stderr + p.stdout).lower()
+
+
+def test_limit_and_filters(boxes_tasks, tmp_path):
+    out = tmp_path / "run"
+    run_avos(*BOXES_ARGS, "dataset.limit=2", "dataset.difficulty=hard", f"hydra.run.dir={out}", tasks=boxes_tasks,
+             check=True)
+    recs = read_jsonl(out / "results.jsonl")
+    assert [r["difficulty"] for r in recs] == ["hard", "hard"]
+
+
+def test_resume_after_sigkill_runs_each_episode_once(boxes_tasks, tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ, AVOS_TEST_TASKS=str(boxes_tasks))
+    env.pop("AVOS_LOAD_PLUGINS", None)
+    # a slow simulator so the kill lands mid-run
+    args = [*BOXES_ARGS, "simulator.delay_s=0.05", f"hydra.run.dir={out}"]
+    proc = subprocess.Popen(avos_cmd(*args), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    results = out / "results.jsonl"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (results.exists() and len(read_jsonl(results)) >= 2):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = read_jsonl(results)
+    assert 2 <= len(before) < 6, "the kill should land mid-run"
+    run_avos(*args, tasks=boxes_tasks, check=True)
+    after = read_jsonl(results)
+    ids = [r["task_id"] for r in after]
+    assert sorted(ids) == [str(i) for i in range(1, 7)] and len(ids) == len(set(ids))
+    assert after[: len(before)] == before  # finished episodes are kept as they were
+
+
+def test_different_config_in_same_run_dir_is_refused(boxes_tasks, tmp_path):
+    out = tmp_path / "run"
+    run_avos(*BOXES_ARGS, "dataset.limit=1", f"hydra.run.dir={out}", tasks=boxes_tasks, check=True)
+    before = (out / "results.jsonl").read_bytes()
+    p = run_avos(*BOXES_ARGS, "dataset.limit=1", "agent.planner.seed=7", f"hydra.run.dir={out}", tasks=boxes_tasks)
+    assert p.returncode != 0
+    err = p.stderr.strip().splitlines()
+    assert len(err) == 1 and "different config" in err[0] and "hydra.run.dir" in err[0], p.stderr
+    assert (out / "results.jsonl").read_bytes() == before
+    # result-neutral options (progress bar, workers) do not count as a different config
+    run_avos(*BOXES_ARGS, "dataset.limit=2", "runner.progress=true", f"hydra.run.dir={out}", tasks=boxes_tasks,
+             check=True)
+
+
+def test_episode_error_is_recorded_and_run_continues(boxes_tasks, tmp_path):
+    out = tmp_path / "run"
+    p = run_avos(*BOXES_ARGS, "simulator.fail_on_task=2", f"hydra.run.dir={out}", tasks=boxes_tasks)
+    assert p.returncode == 0, p.stderr
+    recs = {r["task_id"]: r for r in read_jsonl(out / "results.jsonl")}
+    assert len(recs) == 6
+    assert "boom on 2" in recs["2"]["error"] and not recs["1"]["error"]
+    assert json.loads((out / "metrics.json").read_text())["n_errors"] == 1
+    assert "1 episode(s) ended with an error" in p.stderr
+    # retry_errors re-runs only the failed episode
+    run_avos(*BOXES_ARGS, "runner.retry_errors=true", f"hydra.run.dir={out}", tasks=boxes_tasks, check=True)
+    recs2 = read_jsonl(out / "results.jsonl")
+    assert len(recs2) == 6 and not any(r["error"] for r in recs2)
+
+
+def test_workers_match_single_process(boxes_tasks, tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    run_avos(*BOXES_ARGS, f"hydra.run.dir={a}", tasks=boxes_tasks, check=True)
+    run_avos(*BOXES_ARGS, "runner.workers=2", f"hydra.run.dir={b}", tasks=boxes_tasks, check=True)
+
+    def key(path):
+        return {r["task_id"]: (r["steps"], r["success"], [t["pose"] for t in r["trace"]])
+                for r in read_jsonl(path / "results.jsonl")}
+
+    assert key(a) == key(b)
+
+
+def test_reference_protocol_is_recorded(boxes_tasks, tmp_path):
+    out = tmp_path / "run"
+    run_avos(*BOXES_ARGS, "runner.protocol=reference", f"hydra.run.dir={out}", tasks=boxes_tasks, check=True)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["protocol"] == "reference"
+    assert all(r["protocol"] == "reference" for r in read_jsonl(out / "results.jsonl"))
