@@ -195,7 +195,7 @@ def plugins_main() -> None:
         _fail(str(exc))
     if args.json:
         print(json.dumps([i.__dict__ for i in infos], indent=2))
-        return
+        sys.exit(1 if any(i.error for i in infos) else 0)
     from rich.console import Console
     from rich.table import Table
 
