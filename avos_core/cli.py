@@ -13,6 +13,10 @@ AVOS_GROUPS = ("simulator", "dataset", "agent", "segmenter", "llm", "experiment"
 
 
 def _fail(msg: str, code: int = 2) -> None:
+    if os.environ.get("AVOS_DEBUG") == "1" and sys.exc_info()[0] is not None:
+        import traceback
+
+        traceback.print_exc()
     print(f"avos: error: {msg}", file=sys.stderr)
     sys.exit(code)
 
