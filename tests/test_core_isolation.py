@@ -1,0 +1,97 @@
+"""Agents never read ground truth, and the package boundaries hold.
+
+Every agent config in conf/agent/ flies the same episodes twice on the boxes world: once with
+the real task, once with the target position and simulator-only extras changed. An agent that
+reads ground truth would fly differently; the trajectories must be identical.
+"""
+import ast
+import dataclasses
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+import avos_testkit
+from avos_core import plugins
+from avos_core.cli import CONF_DIR
+from avos_core.runner import Worker, run_episode
+from avos_core.tasks import load_task_file
+from avos_core.types import Task, TaskView
+
+ROOT = Path(__file__).resolve().parent.parent
+AGENTS = sorted(p.stem for p in (CONF_DIR / "agent").glob("*.yaml"))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def testkit():
+    plugins.load_plugins()
+    if "testkit" not in {i.name for i in plugins.plugins()}:
+        plugins.register_plugin(avos_testkit, "testkit")
+    yield
+
+
+def worker_for(agent: str, tasks_path: Path, monkeypatch) -> Worker:
+    monkeypatch.setenv("AVOS_TEST_TASKS", str(tasks_path))
+    with initialize_config_dir(version_base=None, config_dir=str(CONF_DIR)):
+        cfg = compose(config_name="config", overrides=[
+            "simulator=boxes", "dataset=boxes_tasks", f"agent={agent}", "runner.save_trace=true"])
+    return Worker.create(cfg, None)
+
+
+def perturbed(task: Task) -> Task:
+    x, y, z = task.target_position
+    extras = dict(task.extras, target_instance=1, distractor_ids=[99], target_id=12345)
+    return dataclasses.replace(task, target_position=(-x + 3.0, y - 17.0, z + 9.0), extras=extras,
+                               optimal_path_length=999.0)
+
+
+def flown(worker: Worker, task: Task) -> list:
+    sim, agent = worker.slots[0]
+    res = run_episode(task, sim, agent, worker.rc)
+    return [(t["action"], t["pose"], t["identified"]) for t in res.trace]
+
+
+@pytest.mark.parametrize("agent", AGENTS)
+def test_trajectory_does_not_depend_on_ground_truth(agent, boxes_tasks, monkeypatch):
+    worker = worker_for(agent, boxes_tasks, monkeypatch)
+    try:
+        for task in load_task_file(boxes_tasks).tasks[:3]:
+            a = flown(worker, task)
+            b = flown(worker, perturbed(task))
+            assert a == b, f"agent {agent} flew differently when only ground truth changed (task {task.id})"
+            assert len(a) >= 1
+    finally:
+        worker.close()
+
+
+def test_task_view_has_no_ground_truth(boxes_tasks):
+    task = load_task_file(boxes_tasks).tasks[0]
+    view = task.view()
+    assert isinstance(view, TaskView)
+    names = {f.name for f in dataclasses.fields(view)}
+    assert not names & {"target_position", "extras", "optimal_path_length"}
+    assert not hasattr(view, "target_position")
+
+
+def _imports(path: Path) -> set[str]:
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module)
+    return out
+
+
+def test_core_never_imports_plugins():
+    for path in (ROOT / "avos_core").rglob("*.py"):
+        bad = [m for m in _imports(path) if m == "plugins" or m.startswith("plugins.")]
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}: avos_core must not depend on plugins/"
+
+
+def test_plugins_import_only_the_core_and_themselves():
+    for pkg in sorted(p for p in (ROOT / "plugins").iterdir() if (p / "__init__.py").exists()):
+        for path in pkg.rglob("*.py"):
+            others = [m for m in _imports(path)
+                      if m.startswith("plugins.") and m.split(".")[1] != pkg.name]
+            assert not others, f"{path.relative_to(ROOT)} imports another plugin's modules: {others}"
