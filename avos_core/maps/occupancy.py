@@ -1,0 +1,129 @@
+"""Occupancy from depth: known-occupied (depth hits), known-free (cells rays pass through), unknown.
+
+"Unknown" is everything no ray has reached, which is what frontier methods and the
+visibility prediction of PRPSearcher need: known occupied voxels occlude, unknown space
+does not.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from avos_core.geometry import pixel_rays
+from avos_core.maps.grid import VoxelGrid
+from avos_core.types import Observation
+
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+
+
+class OccupancyMap:
+    """Dense int8 state per voxel (UNKNOWN / FREE / OCCUPIED).
+
+    - `update(obs)`: hits of every `stride`-th pixel become OCCUPIED (sticky: static world);
+      the cells along every `free_stride`-th pixel's ray up to half a cell before the hit
+      become FREE; sky pixels (at the depth clip) free their ray up to `free_range`.
+    - `occupied_flat()`, `free_mask()`, `unknown_mask()`, `frontier_mask()`
+    - `segment_blocked(start, end, clearance)`: a known-occupied cell near a straight move
+    """
+
+    def __init__(self, grid: VoxelGrid, stride: int = 4, free_stride: int = 16, free_range: float = 100.0,
+                 sky_is_free: bool = True):
+        self.grid = grid
+        self.state = np.zeros(grid.n_cells, np.int8)
+        self.stride, self.free_stride = int(stride), int(free_stride)
+        self.free_range, self.sky_is_free = float(free_range), bool(sky_is_free)
+        self._occupied = np.zeros(0, np.int64)
+        self._rays: dict = {}
+        self._centers = None
+
+    def _world_rays(self, obs: Observation, stride: int) -> tuple[np.ndarray, np.ndarray]:
+        key = (obs.intrinsics, stride)
+        if key not in self._rays:
+            _, _, rays = pixel_rays(obs.intrinsics, stride)
+            self._rays[key] = rays.reshape(-1, 3)
+        rays = self._rays[key]
+        return rays, obs.depth[::stride, ::stride].reshape(-1).astype(np.float64)
+
+    def update(self, obs: Observation) -> None:
+        R, pos = obs.pose.rotation(), obs.pose.position
+        rays, d = self._world_rays(obs, self.stride)
+        hit = np.isfinite(d) & (d > 0) & (d < obs.max_depth - 1e-3)
+        pts = (rays[hit] * d[hit, None]) @ R.T + pos
+        idx = self.grid.index(pts)
+        flat = np.unique(self.grid.flat(idx[self.grid.inside(idx)]))
+        if len(flat):
+            newly = flat[self.state[flat] != OCCUPIED]
+            self.state[newly] = OCCUPIED
+            if len(newly):
+                self._occupied = np.union1d(self._occupied, newly)
+                self._centers = None
+        self._mark_free(obs, R, pos)
+
+    def _mark_free(self, obs: Observation, R: np.ndarray, pos: np.ndarray) -> None:
+        rays, d = self._world_rays(obs, self.free_stride)
+        sky = ~np.isfinite(d) | (d >= obs.max_depth - 1e-3)
+        if not self.sky_is_free:
+            keep = ~sky
+            rays, d, sky = rays[keep], d[keep], sky[keep]
+        d = np.where(sky, min(self.free_range, obs.max_depth), np.minimum(d, self.free_range))
+        norm = np.linalg.norm(rays, axis=1)
+        length = d * norm                          # metric length of each ray
+        step = 0.5 * float(self.grid.cell.min())
+        stop = length - np.where(sky, 0.0, step)   # stop half a cell short of the surface
+        n = int(np.ceil(max(float(stop.max(initial=0.0)), 0.0) / step))
+        if n == 0:
+            return
+        m = np.arange(n) * step                    # metric distance along each ray
+        ok = m[None, :] < stop[:, None]
+        wdir = (rays / norm[:, None]) @ R.T
+        ray_i, samp_i = np.nonzero(ok)
+        pts = pos + wdir[ray_i] * m[samp_i, None]
+        idx = self.grid.index(pts)
+        flat = np.unique(self.grid.flat(idx[self.grid.inside(idx)]))
+        flat = flat[self.state[flat] == UNKNOWN]
+        self.state[flat] = FREE
+
+    def occupied_flat(self) -> np.ndarray:
+        return self._occupied
+
+    def occupied_centers(self) -> np.ndarray:
+        if self._centers is None:
+            self._centers = self.grid.center(self._occupied)
+        return self._centers
+
+    def free_mask(self) -> np.ndarray:
+        return self.state == FREE
+
+    def unknown_mask(self) -> np.ndarray:
+        return self.state == UNKNOWN
+
+    def frontier_mask(self) -> np.ndarray:
+        """Known-free cells with at least one unknown 6-neighbour (grid-edge cells do not count as unknown)."""
+        s = self.state.reshape(self.grid.shape)
+        unk = s == UNKNOWN
+        near = np.zeros_like(unk)
+        for axis in range(3):
+            for shift in (1, -1):
+                rolled = np.roll(unk, shift, axis=axis)
+                edge = [slice(None)] * 3
+                edge[axis] = 0 if shift == 1 else -1
+                rolled[tuple(edge)] = False
+                near |= rolled
+        return ((s == FREE) & near).reshape(-1)
+
+    def segment_blocked(self, start: np.ndarray, end: np.ndarray, clearance: float) -> bool:
+        """True when a known-occupied cell centre lies within `clearance` + half a cell of the segment."""
+        if len(self._occupied) == 0:
+            return False
+        start, end = np.asarray(start, float), np.asarray(end, float)
+        lo = np.minimum(start, end) - clearance - self.grid.cell
+        hi = np.maximum(start, end) + clearance + self.grid.cell
+        c = self.occupied_centers()
+        c = c[np.all((c >= lo) & (c <= hi), axis=1)]
+        if len(c) == 0:
+            return False
+        seg = end - start
+        L2 = float(seg @ seg)
+        t = np.clip(((c - start) @ seg) / L2, 0, 1) if L2 > 0 else np.zeros(len(c))
+        dist2 = np.sum((c - (start + t[:, None] * seg)) ** 2, axis=1)
+        r = clearance + 0.5 * float(self.grid.cell.max())
+        return bool(np.any(dist2 < r * r))
