@@ -58,6 +58,13 @@ def compute(records: list[dict[str, Any]]) -> dict[str, Any]:
         sub = [r for r in records if r.get("category") == c]
         if sub:
             out["by_category"][c] = summarize(sub)
+    # run totals of the agent counters (LLM calls, tokens, cost_usd), errored episodes included:
+    # what a run spent is what it spent, whether or not the episode finished
+    totals: dict[str, float] = {}
+    for r in records:
+        for k, v in (r.get("counters") or {}).items():
+            totals[k] = totals.get(k, 0.0) + float(v)
+    out["counter_totals"] = dict(sorted(totals.items()))
     out["n_episodes"] = len(records)
     out["n_errors"] = sum(1 for r in records if r.get("error"))
     protocols = sorted({r.get("protocol") for r in records if r.get("protocol")})

@@ -148,6 +148,9 @@ class Worker:
                     return
                 except Exception as exc:  # an episode that raises is recorded and the run goes on
                     rec = error_result(task, agent.name, self.rc, exc)
+                    mem = agent.memory
+                    if mem is not None and mem.task.id == task.id:  # keep what it spent (LLM calls, tokens, cost)
+                        rec["counters"] = {k: float(v) for k, v in mem.counters.items()}
                 with lock:
                     on_result(rec)
 
@@ -349,6 +352,9 @@ def write_metrics(run_dir: Path, records: list[dict[str, Any]], label: str, cons
         md.append(f"| {c} | {s['n']} | " + " | ".join(M._fmt(s[k]) for k in M.COLUMNS) + " |")
     md += ["", "## Agent counters (mean per episode)", ""]
     md += [f"- {k}: {v:.3f}" for k, v in m["groups"]["total"].get("counters", {}).items()]
+    if m.get("counter_totals"):
+        md += ["", "## Agent counters (run totals, errored episodes included)", ""]
+        md += [f"- {k}: {v:.6g}" for k, v in m["counter_totals"].items()]
     (run_dir / "metrics.md").write_text("\n".join(md) + "\n")
     if console is not None:
         console.print(M.rich_table([(label, m)], f"{label} ({m['protocol']} protocol, {m['n_episodes']} episodes)", shown))
