@@ -7,7 +7,6 @@ of every ``avos -m`` sweep, and as ``avos-summarize SWEEP_DIR`` on a sweep dir.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +17,8 @@ from avos_core import metrics as M
 
 
 def _label(overrides: list[str], varying: set[str]) -> str:
-    parts = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") in varying]
+    overrides = [o.lstrip("+~") for o in overrides]
+    parts = [o for o in overrides if o.split("=", 1)[0] in varying]
     return ", ".join(parts) or ", ".join(overrides) or "default"
 
 
@@ -113,9 +113,14 @@ class SweepSummary(Callback):
 
 def main() -> None:
     """``avos-summarize SWEEP_DIR``: (re)write the summary of a sweep dir."""
+    import argparse
+
     from rich.console import Console
 
-    if len(sys.argv) != 2 or not Path(sys.argv[1]).is_dir():
-        print("usage: avos-summarize SWEEP_DIR (a directory written by `avos -m`)", file=sys.stderr)
-        sys.exit(2)
-    summarize(Path(sys.argv[1]), console=Console())
+    ap = argparse.ArgumentParser(prog="avos-summarize", description="(Re)write summary.{md,csv,tex,json,png} of a sweep "
+                                 "dir written by `avos -m`, from each run's metrics.json.")
+    ap.add_argument("sweep_dir", type=Path, help="the multirun directory (hydra.sweep.dir)")
+    args = ap.parse_args()
+    if not args.sweep_dir.is_dir():
+        ap.exit(2, f"avos-summarize: error: {args.sweep_dir} is not a directory\n")
+    summarize(args.sweep_dir, console=Console())
