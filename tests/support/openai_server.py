@@ -7,7 +7,7 @@ as an independent OpenAI-compatible endpoint for trying avos by hand.
 Each request gets a *fault* (None = a normal answer):
 
 - ``malformed``: 200 with an answer no query can parse;
-- ``500``: an internal server error;
+- ``500`` (or any other status code, e.g. ``401``, ``503``): an error answer with that status;
 - ``429:S``: rate limited, with ``Retry-After: S`` (seconds);
 - ``slow:S``: answers correctly, but only after S seconds (beyond the client's timeout);
 - ``drop``: closes the connection without answering;
@@ -97,6 +97,7 @@ class OpenAIServer:
         self._lock = threading.Lock()
         self._closing = threading.Event()
         self._index = 0
+        self._conns: set[socket.socket] = set()
         self._host, self._port = host, port
         self._httpd: Optional[ThreadingHTTPServer] = None
         self._thread: Optional[threading.Thread] = None
@@ -110,6 +111,16 @@ class OpenAIServer:
 
             def log_message(self, *args: Any) -> None:
                 pass
+
+            def setup(self) -> None:
+                super().setup()
+                with server._lock:
+                    server._conns.add(self.connection)
+
+            def finish(self) -> None:
+                with server._lock:
+                    server._conns.discard(self.connection)
+                super().finish()
 
             def do_GET(self) -> None:
                 if self.path.rstrip("/").endswith("/models"):
@@ -155,6 +166,13 @@ class OpenAIServer:
             self._httpd.shutdown()
             self._httpd.server_close()
             self._httpd = None
+        with self._lock:
+            conns = list(self._conns)
+        for c in conns:  # keep-alive connections outlive serve_forever(): a stopped server must not answer
+            try:
+                c.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
 
     def __enter__(self) -> "OpenAIServer":
         return self.start()
@@ -215,8 +233,8 @@ class OpenAIServer:
             except OSError:
                 pass
             return
-        if kind == "500":
-            h._json(500, {"error": {"message": "internal error (scripted)", "type": "server_error"}})
+        if kind.isdigit() and kind != "429":
+            h._json(int(kind), {"error": {"message": f"scripted status {kind}", "type": "server_error"}})
             return
         if kind == "429":
             h._json(429, {"error": {"message": "rate limited (scripted)", "type": "rate_limit_error"}},
