@@ -12,6 +12,27 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 AVOS_GROUPS = ("simulator", "dataset", "agent", "segmenter", "llm", "experiment", "runner")
 
 
+def hydra_message(exc: BaseException) -> str:
+    """Hydra's multi-line composition error as one line (options joined, search path dropped)."""
+    out: list[str] = []
+    opts: list[str] | None = None
+    for ln in (x.strip() for x in str(exc).splitlines()):
+        if not ln or ln.startswith(("full_key", "object_type")):
+            continue
+        if ln.startswith("Config search path"):
+            break
+        if ln.startswith("Available options in"):
+            opts = []
+            out.append(ln.replace("Available options in", "valid options in").rstrip(":") + ": ")
+        elif opts is not None and " " not in ln:
+            opts.append(ln)
+            out[-1] = out[-1].split(": ")[0] + ": " + ", ".join(opts)
+        else:
+            opts = None
+            out.append(ln)
+    return "; ".join(out)
+
+
 def _fail(msg: str, code: int = 2) -> None:
     if os.environ.get("AVOS_DEBUG") == "1" and sys.exc_info()[0] is not None:
         import traceback
@@ -138,8 +159,7 @@ def precompose(args: list[str]) -> None:
     try:
         _compose(overrides)
     except (HydraException, OmegaConfBaseException) as exc:
-        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip() and not ln.strip().startswith(("full_key", "object_type"))]
-        _fail("; ".join(lines))
+        _fail(hydra_message(exc))
 
 
 def _task(cfg: Any) -> Any:
@@ -176,11 +196,16 @@ def main() -> None:
         precompose(sys.argv[1:])
     except AvosError as exc:
         _fail(str(exc))
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
     app = hydra.main(version_base=None, config_path=str(CONF_DIR), config_name="config")(_task)
     try:
         app()
     except AvosError as exc:
         _fail(str(exc))
+    except (HydraException, OmegaConfBaseException) as exc:
+        _fail(hydra_message(exc))
 
 
 def plugins_main() -> None:
