@@ -50,6 +50,14 @@ class Simulator(Component, abc.ABC):
         """Why this simulator cannot run `task`, or None when it can."""
         return None
 
+    def prepare_task(self, task: Task) -> Task:
+        """The task as this simulator will run it (e.g. with a scene record or start yaw it resolved).
+
+        The runner calls it before `reset` and gives the agent the returned task's view; the default
+        returns `task` unchanged.
+        """
+        return task
+
     def close(self) -> None:
         """Release resources."""
 

@@ -44,6 +44,7 @@ def run_episode(task: Task, sim: Simulator, agent: Agent, rc: RunnerConfig,
                 dump_root: Optional[Path] = None) -> EpisodeResult:
     """Fly one episode to Stop or the step limit and judge it with the configured protocol."""
     t0 = time.perf_counter()
+    task = sim.prepare_task(task)
     target = np.asarray(task.target_position, float)
     obs = sim.reset(task)
     memory = agent.reset(task.view())
