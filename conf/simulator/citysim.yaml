@@ -1,0 +1,8 @@
+# The embedded procedural city (plugins/citysim); fields documented in docs/citysim.md.
+name: citysim
+width: 640
+height: 480
+min_target_pixels: 50
+clearance: 0.5
+seed: ${seed}
+threads: 0

@@ -1,0 +1,193 @@
+"""One triangle soup for the whole city, with per-triangle attributes the renderer gathers.
+
+Every triangle carries its instance id, its class id, its outward normal and an affine map from
+the hit's barycentric coordinates to texture pixels of one atlas tile (repeated for facades,
+paving, bays). Keeping this per triangle turns shading into a handful of numpy gathers.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from plugins.citysim.textures import Tex
+
+Z = np.array([0.0, 0.0, 1.0])
+EPS = 0.02  # texture pixels kept away from a non-repeating tile's edge
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+class MeshBuilder:
+    """Accumulates quads, boxes, prisms and blobs; `arrays()` returns numpy arrays."""
+
+    def __init__(self):
+        self.verts: list[np.ndarray] = []
+        self.tris: list[np.ndarray] = []
+        self.attr: list[np.ndarray] = []   # per triangle: s0 ds1 ds2 t0 dt1 dt2 tx ty tw th nx ny nz
+        self.ids: list[np.ndarray] = []    # per triangle: instance, class
+        self.n = 0
+
+    # --- primitives -------------------------------------------------------------------------
+
+    def quad(self, p0, u, v, tex: Tex, inst: int, cls: int, rep=(1.0, 1.0)) -> None:
+        """A rectangle p0, p0+u, p0+u+v, p0+v seen from its front: u points right, v down.
+
+        `rep` repeats the tile (facades, paving); (1, 1) stretches it once over the quad.
+        """
+        p0, u, v = (np.asarray(a, float) for a in (p0, u, v))
+        pts = np.stack([p0, p0 + u, p0 + u + v, p0 + v])
+        su, sv = rep[0] * tex.w, rep[1] * tex.h
+        st = np.array([[EPS, EPS], [su - EPS, EPS], [su - EPS, sv - EPS], [EPS, sv - EPS]])
+        normal = np.cross(v, u)
+        nn = np.linalg.norm(normal)
+        if nn < 1e-12:
+            return
+        normal = normal / nn
+        base = self.n
+        self.verts.append(pts)
+        self.n += 4
+        tri = np.array([[0, 1, 2], [0, 2, 3]])
+        self.tris.append(tri + base)
+        rows = []
+        for a, b, c in tri:
+            rows.append([st[a, 0], st[b, 0] - st[a, 0], st[c, 0] - st[a, 0],
+                         st[a, 1], st[b, 1] - st[a, 1], st[c, 1] - st[a, 1],
+                         tex.x, tex.y, tex.w, tex.h, *normal])
+        self.attr.append(np.array(rows))
+        self.ids.append(np.array([[inst, cls], [inst, cls]]))
+
+    def face(self, center, normal, right, half_w: float, half_h: float, tex: Tex, inst: int, cls: int,
+             rep=(1.0, 1.0)) -> None:
+        """A rectangle centred at `center` facing `normal`, `right` being the viewer's right."""
+        c, n, r = (np.asarray(a, float) for a in (center, normal, right))
+        down = np.cross(r, n)  # so that cross(down, right) == normal
+        self.quad(c - half_w * r - half_h * down, 2 * half_w * r, 2 * half_h * down, tex, inst, cls, rep)
+
+    def box(self, cx: float, cy: float, z0: float, yaw: float, w: float, d: float, h: float,
+            tex, inst: int, cls: int, bottom: bool = False, rep: dict | None = None) -> None:
+        """A box on the ground footprint centred (cx, cy), rotated by `yaw` (degrees; front faces yaw).
+
+        `w` is the lateral size, `d` the depth along the facing, `h` the height. `tex` is one Tex
+        or a dict with keys front, back, left, right, top, bottom (missing keys use "side" or "all").
+        """
+        yr = np.radians(yaw)
+        f = np.array([np.cos(yr), np.sin(yr), 0.0])
+        lat = np.array([-np.sin(yr), np.cos(yr), 0.0])
+        c = np.array([cx, cy, z0 + h / 2.0])
+        t = tex if isinstance(tex, dict) else {"all": tex}
+        rep = rep or {}
+
+        def pick(key: str) -> Tex:
+            return t.get(key) or t.get("side" if key in ("back", "left", "right") else "", None) or t["all"]
+
+        self.face(c + f * d / 2, f, lat, w / 2, h / 2, pick("front"), inst, cls, rep.get("front", (1, 1)))
+        self.face(c - f * d / 2, -f, -lat, w / 2, h / 2, pick("back"), inst, cls, rep.get("back", (1, 1)))
+        self.face(c + lat * w / 2, lat, -f, d / 2, h / 2, pick("left"), inst, cls, rep.get("left", (1, 1)))
+        self.face(c - lat * w / 2, -lat, f, d / 2, h / 2, pick("right"), inst, cls, rep.get("right", (1, 1)))
+        self.face(c + Z * h / 2, Z, -lat, w / 2, d / 2, pick("top"), inst, cls, rep.get("top", (1, 1)))
+        if bottom:
+            self.face(c - Z * h / 2, -Z, lat, w / 2, d / 2, pick("bottom"), inst, cls)
+
+    def ground(self, x0: float, y0: float, x1: float, y1: float, z: float, tex: Tex, inst: int, cls: int,
+               tile_m: tuple[float, float] | None = None, yaw: float = 0.0) -> None:
+        """A horizontal rectangle (texture up = +y, or `yaw` + 90 when given), tiled every `tile_m`."""
+        w, h = x1 - x0, y1 - y0
+        rep = (1.0, 1.0) if tile_m is None else (w / tile_m[0], h / tile_m[1])
+        if yaw % 180 == 0:
+            self.quad([x0, y1, z], [w, 0, 0], [0, -h, 0], tex, inst, cls, rep)
+        else:  # texture "up" along +x: u runs -y ... +y ... seen from above
+            rep = (1.0, 1.0) if tile_m is None else (h / tile_m[0], w / tile_m[1])
+            self.quad([x1, y1, z], [0, -h, 0], [-w, 0, 0], tex, inst, cls, rep)
+
+    def prism(self, cx: float, cy: float, z0: float, z1: float, r: float, tex: Tex, inst: int, cls: int,
+              sides: int = 8, top: bool = True, r_top: float | None = None) -> None:
+        """An n-sided vertical prism (or frustum when `r_top` differs): poles, hydrants, trunks."""
+        r_top = r if r_top is None else r_top
+        a = np.linspace(0, 2 * np.pi, sides + 1)
+        for i in range(sides):
+            p = [np.array([cx + rr * np.cos(a[k]), cy + rr * np.sin(a[k]), zz])
+                 for k, rr, zz in ((i, r_top, z1), (i + 1, r_top, z1), (i + 1, r, z0), (i, r, z0))]
+            self._poly4(p, tex, inst, cls, outward=np.array([np.cos(a[i] + np.pi / sides), np.sin(a[i] + np.pi / sides), 0]))
+        if top:
+            self.disc(cx, cy, z1, r_top, tex, inst, cls, sides)
+
+    def disc(self, cx: float, cy: float, z: float, r: float, tex: Tex, inst: int, cls: int, sides: int = 8,
+             apex: float = 0.0) -> None:
+        """A horizontal n-gon (a cone when `apex` > 0: pavilion roofs, tree tops)."""
+        a = np.linspace(0, 2 * np.pi, sides + 1)
+        c = np.array([cx, cy, z + apex])
+        for i in range(sides):
+            p1 = np.array([cx + r * np.cos(a[i]), cy + r * np.sin(a[i]), z])
+            p2 = np.array([cx + r * np.cos(a[i + 1]), cy + r * np.sin(a[i + 1]), z])
+            self._tri(c, p1, p2, tex, inst, cls)
+        if apex > 0:
+            for i in range(sides):  # underside, seen from below
+                p1 = np.array([cx + r * np.cos(a[i]), cy + r * np.sin(a[i]), z])
+                p2 = np.array([cx + r * np.cos(a[i + 1]), cy + r * np.sin(a[i + 1]), z])
+                self._tri(np.array([cx, cy, z]), p2, p1, tex, inst, cls)
+
+    def blob(self, cx: float, cy: float, z0: float, z1: float, r: float, tex: Tex, inst: int, cls: int,
+             sides: int = 7, rng: np.random.Generator | None = None) -> None:
+        """A rounded crown: rings of a lathe profile, slightly jittered."""
+        prof = np.array([[0.0, 0.25], [0.2, 0.85], [0.5, 1.0], [0.8, 0.75], [1.0, 0.15]])
+        a = np.linspace(0, 2 * np.pi, sides + 1) + (rng.uniform(0, 1) if rng is not None else 0.0)
+        rings = []
+        for t, s in prof:
+            rr = r * s * (1 + (rng.uniform(-0.12, 0.12, sides + 1) if rng is not None else 0.0))
+            rr[-1] = rr[0]
+            rings.append(np.stack([cx + rr * np.cos(a), cy + rr * np.sin(a), np.full(sides + 1, z0 + t * (z1 - z0))], 1))
+        for k in range(len(rings) - 1):
+            lo, hi = rings[k], rings[k + 1]
+            for i in range(sides):
+                mid = (a[i] + a[i + 1]) / 2
+                self._poly4([hi[i], hi[i + 1], lo[i + 1], lo[i]], tex, inst, cls,
+                            outward=np.array([np.cos(mid), np.sin(mid), 0.3 * (k - 1.5)]))
+        top = rings[-1]
+        for i in range(sides):
+            self._tri(np.array([cx, cy, z1 + 0.1 * (z1 - z0)]), top[i], top[i + 1], tex, inst, cls)
+        bot = rings[0]
+        for i in range(sides):
+            self._tri(np.array([cx, cy, z0]), bot[i + 1], bot[i], tex, inst, cls)
+
+    # --- low level ----------------------------------------------------------------------------
+
+    def _poly4(self, p, tex: Tex, inst: int, cls: int, outward: np.ndarray) -> None:
+        """Quad from 4 corner points (top-left, top-right, bottom-right, bottom-left), any shape."""
+        p = [np.asarray(q, float) for q in p]
+        n = np.cross(p[3] - p[0], p[1] - p[0])
+        if np.linalg.norm(n) < 1e-12:
+            n = np.cross(p[2] - p[1], p[0] - p[1])
+        if np.dot(n, outward) < 0:
+            n = -n
+        n = _unit(n)
+        base = self.n
+        self.verts.append(np.stack(p))
+        self.n += 4
+        st = np.array([[EPS, EPS], [tex.w - EPS, EPS], [tex.w - EPS, tex.h - EPS], [EPS, tex.h - EPS]])
+        tri = np.array([[0, 1, 2], [0, 2, 3]])
+        self.tris.append(tri + base)
+        rows = [[st[a, 0], st[b, 0] - st[a, 0], st[c, 0] - st[a, 0], st[a, 1], st[b, 1] - st[a, 1],
+                 st[c, 1] - st[a, 1], tex.x, tex.y, tex.w, tex.h, *n] for a, b, c in tri]
+        self.attr.append(np.array(rows))
+        self.ids.append(np.array([[inst, cls], [inst, cls]]))
+
+    def _tri(self, a, b, c, tex: Tex, inst: int, cls: int) -> None:
+        a, b, c = (np.asarray(q, float) for q in (a, b, c))
+        n = np.cross(b - a, c - a)
+        nn = np.linalg.norm(n)
+        if nn < 1e-12:
+            return
+        n = n / nn
+        base = self.n
+        self.verts.append(np.stack([a, b, c]))
+        self.n += 3
+        self.tris.append(np.array([[0, 1, 2]]) + base)
+        cx, cy = tex.w / 2, tex.h / 2
+        self.attr.append(np.array([[cx, 0, 0, cy, 0, 0, tex.x, tex.y, tex.w, tex.h, *n]]))
+        self.ids.append(np.array([[inst, cls]]))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """vertices (V,3) float32, triangles (T,3) uint32, attributes (T,13) float32, ids (T,2) int32."""
+        return (np.concatenate(self.verts).astype(np.float32), np.concatenate(self.tris).astype(np.uint32),
+                np.concatenate(self.attr).astype(np.float32), np.concatenate(self.ids).astype(np.int32))

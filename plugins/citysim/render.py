@@ -1,0 +1,176 @@
+"""Ray-cast rendering of a city: RGB, planar depth, instance and semantic ids from the same rays.
+
+One Open3D `RaycastingScene.cast_rays` call per frame; everything after it is numpy gathers
+over per-triangle tables prepared once per city: the affine map from the hit's barycentric
+coordinates to atlas pixels (textures, repeated tiles), the Lambertian shade of the triangle
+under the sun, its instance and class ids. The sky is a gradient on the ray elevation, and a
+light haze blends distant surfaces toward the horizon colour.
+"""
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from avos_core.types import Intrinsics, Pose
+from plugins.citysim.city import City
+
+MAX_DEPTH = 100.0
+SUN = np.array([math.cos(math.radians(50)) * math.cos(math.radians(-60)),
+                math.cos(math.radians(50)) * math.sin(math.radians(-60)), math.sin(math.radians(50))])
+AMBIENT, DIFFUSE = 0.5, 0.6
+SKY_TOP = np.array([96, 150, 215], np.float32)
+SKY_HORIZON = np.array([196, 214, 230], np.float32)
+HAZE_M = 900.0  # distance at which surfaces are 1/e toward the horizon colour
+
+
+class _Tables:
+    """Per-triangle arrays of a city, shared by every renderer of that city."""
+
+    def __init__(self, city: City):
+        A = city.tri_attr
+        n = len(A)
+        shade = np.clip(AMBIENT + DIFFUSE * np.maximum(0.0, A[:, 10:13] @ SUN), 0.0, 1.15)
+        # row n is the "no hit" row: sky ids and a zero texture map
+        tex = np.zeros((n + 1, 8), np.float32)
+        tex[:n, 0:6] = A[:, 0:6]
+        tex[:n, 6] = A[:, 8]  # tile width
+        tex[:n, 7] = A[:, 9]  # tile height
+        self.tex = tex
+        self.origin = np.zeros((n + 1,), np.int64)  # flat atlas index of the tile's top-left pixel
+        W = city.atlas.shape[1]
+        self.origin[:n] = A[:, 7].astype(np.int64) * W + A[:, 6].astype(np.int64)
+        self.shade = np.zeros(n + 1, np.float32)
+        self.shade[:n] = shade
+        self.inst = np.full(n + 1, -1, np.int32)
+        self.inst[:n] = city.tri_ids[:, 0]
+        self.cls = np.full(n + 1, -1, np.int32)
+        self.cls[:n] = city.tri_ids[:, 1]
+        self.atlas_flat = city.atlas.reshape(-1, 3)
+        self.atlas_w = W
+        self.n = n
+
+
+_TABLES: dict[int, _Tables] = {}
+
+
+def tables(city: City) -> _Tables:
+    key = id(city)
+    t = _TABLES.get(key)
+    if t is None or t.n != len(city.tri_attr):
+        t = _TABLES[key] = _Tables(city)
+    return t
+
+
+class Renderer:
+    """Renders one city with one camera; `nthreads` 0 lets Open3D use every core."""
+
+    def __init__(self, city: City, intrinsics: Optional[Intrinsics] = None, nthreads: int = 0, haze: bool = True):
+        self.city = city
+        self.intr = intrinsics or Intrinsics()
+        self.nthreads = int(nthreads)
+        self.haze = haze
+        self.t = tables(city)
+        i = self.intr
+        v, u = np.mgrid[0:i.height, 0:i.width]
+        # camera-frame rays with z = 1, so the ray parameter of a hit is its planar depth
+        self.cam_rays = np.stack([(u + 0.5 - i.cx) / i.fx, (v + 0.5 - i.cy) / i.fy, np.ones(u.shape)], -1)\
+            .reshape(-1, 3).astype(np.float32)
+        self.ray_norm = np.linalg.norm(self.cam_rays, axis=1).astype(np.float32)
+        self._rays = np.empty((len(self.cam_rays), 6), np.float32)
+
+    def _cast(self, pose: Pose) -> dict:
+        import open3d as o3d
+
+        R = pose.rotation().astype(np.float32)
+        self._rays[:, 0:3] = pose.position.astype(np.float32)
+        np.matmul(self.cam_rays, R.T, out=self._rays[:, 3:6])
+        return self.city.raycasting_scene.cast_rays(o3d.core.Tensor.from_numpy(self._rays), nthreads=self.nthreads)
+
+    def _hits(self, pose: Pose):
+        ans = self._cast(pose)
+        t = ans["t_hit"].numpy()
+        prim = ans["primitive_ids"].numpy()
+        hit = np.isfinite(t)
+        prim = np.where(hit, prim, self.t.n).astype(np.int64)
+        return ans, t, prim, hit
+
+    def render(self, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(rgb HxWx3 uint8, planar depth HxW float32 clipped at 100 m, instance HxW int32, semantic HxW int32)."""
+        i, tb = self.intr, self.t
+        ans, t, prim, hit = self._hits(pose)
+        uv = ans["primitive_uvs"].numpy()
+        b1, b2 = uv[:, 0], uv[:, 1]
+        m = tb.tex[prim]
+        s = m[:, 0] + b1 * m[:, 1] + b2 * m[:, 2]
+        q = m[:, 3] + b1 * m[:, 4] + b2 * m[:, 5]
+        w = np.maximum(m[:, 6], 1.0)
+        h = np.maximum(m[:, 7], 1.0)
+        px = (s - np.floor(s / w) * w).astype(np.int64)
+        py = (q - np.floor(q / h) * h).astype(np.int64)
+        idx = tb.origin[prim] + py * tb.atlas_w + px
+        col = tb.atlas_flat[idx].astype(np.float32) * tb.shade[prim][:, None]
+        dz = self._rays[:, 5] / self.ray_norm
+        sky_t = np.clip(dz, 0.0, 1.0)[:, None] ** 0.6
+        sky = SKY_HORIZON * (1.0 - sky_t) + SKY_TOP * sky_t
+        if self.haze:
+            dist = np.where(hit, t * self.ray_norm, 0.0)
+            f = (1.0 - np.exp(-dist / HAZE_M))[:, None]
+            col = col * (1.0 - f) + SKY_HORIZON * f
+        col = np.where(hit[:, None], col, sky)
+        rgb = np.clip(col, 0, 255).astype(np.uint8).reshape(i.height, i.width, 3)
+        depth = np.minimum(np.where(hit, t, MAX_DEPTH), MAX_DEPTH).astype(np.float32).reshape(i.height, i.width)
+        inst = tb.inst[prim].reshape(i.height, i.width)
+        sem = tb.cls[prim].reshape(i.height, i.width)
+        return rgb, depth, inst, sem
+
+    def instance(self, pose: Pose) -> np.ndarray:
+        """The instance image alone (what the oracle needs)."""
+        _, _, prim, _ = self._hits(pose)
+        return self.t.inst[prim].reshape(self.intr.height, self.intr.width)
+
+    def count_visible(self, pose: Pose, object_id: int) -> int:
+        """Pixels of `object_id` that are the first hit of their ray (i.e. seen, unoccluded)."""
+        return int(np.count_nonzero(self.instance(pose) == int(object_id)))
+
+
+def look_at(eye, target) -> Pose:
+    """The pose at `eye` whose optical axis points at `target` (yaw and pitch in degrees)."""
+    d = np.asarray(target, float) - np.asarray(eye, float)
+    yaw = math.degrees(math.atan2(d[1], d[0]))
+    pitch = math.degrees(math.atan2(d[2], math.hypot(d[0], d[1])))
+    return Pose(float(eye[0]), float(eye[1]), float(eye[2]), yaw, pitch)
+
+
+def close_up_pose(city: City, object_id: int) -> Pose:
+    """A viewpoint a few metres in front of the object (its facing when it has one), a bit above,
+    far enough that the object fills about half of a 90-degree view and some context shows."""
+    o = city.object(object_id)
+    size = o.aabb_max - o.aabb_min
+    extent = float(max(size[0], size[1], size[2] * 1.3, 1.0))
+    dist = float(np.clip(extent * 1.1, 3.0, 60.0))
+    target = o.center.copy()
+    facing = o.attrs.get("facing")
+    if o.attrs.get("orientation") == "perpendicular" and facing is not None:
+        facing = facing + 90.0
+    base = math.radians(facing) if facing is not None else math.radians(-135.0)
+    best = None
+    renderer = Renderer(city, Intrinsics().scaled(160, 120))
+    for a in [base + d for d in (0.0, 0.5, -0.5, 1.0, -1.0, math.pi)]:
+        eye = target + np.array([math.cos(a) * dist, math.sin(a) * dist, 0.0])
+        eye[2] = max(target[2] + dist * 0.35, 1.5)
+        pose = look_at(eye, target)
+        n = renderer.count_visible(pose, object_id)
+        if best is None or n > best[0]:
+            best = (n, pose)
+        if n > 0.15 * 160 * 120:
+            break
+    return best[1]
+
+
+def target_image(city: City, object_id: int, width: int = 640, height: int = 480) -> np.ndarray:
+    """A close-up RGB view of the object with some context around it (like the CityAVOS target images)."""
+    pose = close_up_pose(city, object_id)
+    rgb, _, _, _ = Renderer(city, Intrinsics().scaled(width, height)).render(pose)
+    return rgb

@@ -1,0 +1,123 @@
+"""The `citysim` simulator: a procedural city, ray-cast sensors, swept moves, the success oracle."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from avos_core.config import result_neutral
+from avos_core.errors import AvosError
+from avos_core.interfaces import Simulator
+from avos_core.motion import predict
+from avos_core.types import Action, Intrinsics, Observation, Pose, Segmentation, StepOutcome, Task
+from plugins.citysim.city import VOCABULARY, City, build_city
+from plugins.citysim.render import MAX_DEPTH, Renderer
+from plugins.citysim.scenes import SCENES
+
+
+@dataclass
+class CitySimConfig:
+    """Options of the embedded city simulator."""
+
+    width: int = 640  # image width in pixels (intrinsics scale with the paper's 640x480)
+    height: int = 480  # image height in pixels
+    min_target_pixels: int = 50  # oracle: unoccluded target pixels needed (at width x height) for "visible"
+    clearance: float = 0.5  # metres a move must keep from every surface, else it is refused as a collision
+    seed: int = 0  # scene seed for citysim tasks whose scene_seed is null
+    threads: int = result_neutral(0)  # ray-casting threads (0: all cores)
+
+
+def task_seed(task: Task, default: int) -> Optional[int]:
+    """The scene seed of a citysim task, or None when the task is not a citysim task."""
+    ex = task.extras or {}
+    if "scene_seed" not in ex and not str(ex.get("scene_spec") or "").startswith("citysim"):
+        return None
+    seed = ex.get("scene_seed")
+    return int(default if seed is None else seed)
+
+
+class CitySim(Simulator):
+    """Flies the UAV through `build_city(task.scene.scene_id, scene_seed)`."""
+
+    name = "citysim"
+    Config = CitySimConfig
+
+    def __init__(self, cfg: CitySimConfig):
+        super().__init__(cfg)
+        if cfg.width < 8 or cfg.height < 8:
+            raise AvosError(f"simulator.width / simulator.height must be >= 8, got {cfg.width}x{cfg.height}")
+        if cfg.clearance < 0:
+            raise AvosError(f"simulator.clearance must be >= 0, got {cfg.clearance}")
+        if cfg.min_target_pixels < 1:
+            raise AvosError(f"simulator.min_target_pixels must be >= 1, got {cfg.min_target_pixels}")
+        self.intr = Intrinsics().scaled(cfg.width, cfg.height)
+        self.city: Optional[City] = None
+        self.renderer: Optional[Renderer] = None
+        self.task: Optional[Task] = None
+        self.pose: Optional[Pose] = None
+        self.target_id: Optional[int] = None
+        self._last_instance: Optional[np.ndarray] = None
+
+    def check_task(self, task: Task) -> Optional[str]:
+        if task_seed(task, self.cfg.seed) is None:
+            return (f"task {task.id} is not a citysim task (no scene_seed; e.g. a published EmbodiedCity task): "
+                    "run it with simulator=airsim")
+        if str(task.scene.scene_id) not in SCENES:
+            return f"task {task.id}: citysim has no scene {task.scene.scene_id!r}; valid: {', '.join(SCENES)}"
+        return None
+
+    def reset(self, task: Task) -> Observation:
+        why = self.check_task(task)
+        if why:
+            raise AvosError(why)
+        city = build_city(str(task.scene.scene_id), task_seed(task, self.cfg.seed))
+        if self.city is not city:
+            self.city = city
+            self.renderer = Renderer(city, self.intr, nthreads=self.cfg.threads)
+        self.task = task
+        tid = task.extras.get("target_id")
+        if tid is not None:
+            self.target_id = city.object(int(tid)).id
+        else:
+            targets = tuple(c for c in VOCABULARY if c not in ("road", "sidewalk", "lawn", "parking lot", "pole", "tree"))
+            self.target_id = city.nearest_object(task.target_position, targets).id
+        self.pose = task.start_pose
+        return self.observe()
+
+    def observe(self) -> Observation:
+        assert self.renderer is not None and self.pose is not None, "call reset() first"
+        rgb, depth, inst, sem = self.renderer.render(self.pose)
+        self._last_instance = inst
+        return Observation(rgb, depth, self.pose, self.intr, Segmentation(inst, sem, VOCABULARY), max_depth=MAX_DEPTH)
+
+    def step(self, action: Action) -> StepOutcome:
+        assert self.task is not None and self.pose is not None and self.city is not None, "call reset() first"
+        scene = self.task.scene
+        new = predict(self.pose, action, scene)
+        refused = None
+        if action is not Action.STOP and not np.allclose(new.position, self.pose.position):
+            if not scene.contains(new):
+                refused = "out_of_bounds"
+            elif self.city.move_blocked(self.pose.position, new.position, self.cfg.clearance):
+                refused = "collision"
+        moved = refused is None and new != self.pose
+        if refused is None:
+            self.pose = new
+        return StepOutcome(self.observe(), moved, refused)
+
+    def target_visible(self) -> bool:
+        """At least `min_target_pixels` pixels of the target are the first hit of their ray."""
+        assert self.renderer is not None and self.pose is not None
+        inst = self._last_instance
+        if inst is None:
+            inst = self.renderer.instance(self.pose)
+        return int(np.count_nonzero(inst == self.target_id)) >= self.cfg.min_target_pixels
+
+    def target_pixels(self) -> int:
+        assert self.renderer is not None and self.pose is not None
+        return self.renderer.count_visible(self.pose, self.target_id)
+
+    def close(self) -> None:
+        self.renderer = None
+        self.city = None
