@@ -1,1 +1,180 @@
-"""(being written: this plugin registers nothing yet)"""
+"""The `gt` segmenter: Grounded-SAM's interface over the simulator's segmentation channel.
+
+It keeps the instances whose class a text prompt names and returns them labelled with that
+prompt, through a noise model in which detection gets worse with distance:
+
+- an instance is missed with probability p_miss(d) (and always when smaller than
+  `min_pixels`), rising linearly from `miss_near` at `near_distance` to `miss_far` at
+  `far_distance` (d = the instance's median depth);
+- an instance is labelled as a prompted look-alike class (car <-> police car <-> jeep <-> truck,
+  sign <-> signboard <-> billboard <-> poster, ...) with probability p_confuse(d), rising the
+  same way from `confusion_near` to `confusion_far`; this is how an unprompted truck far away
+  comes back as "car", the "similar objects are hard to tell apart from far away" challenge.
+
+The draws are a function of (seed, instance id, pose rounded to 10 cm / 1 degree), so a run
+is deterministic for a seed whatever the episode order, and the same view always gives the
+same detections.
+"""
+from __future__ import annotations
+
+import hashlib
+import re
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from avos_core.errors import AvosError
+from avos_core.hookspecs import hookimpl
+from avos_core.interfaces import Segmenter
+from avos_core.types import Detections, Observation
+
+
+def _default_groups() -> dict[str, list[str]]:
+    return {
+        "vehicle": ["car", "police car", "truck", "jeep"],
+        "facility": ["bus station", "garbage station", "vending machine", "fire hydrant", "bench", "pavilion",
+                     "railing", "cabinet"],
+        "sign": ["sign", "signboard"],
+        "billboard": ["billboard", "poster"],
+        "shop": ["shop", "signboard"],
+        "trash": ["garbage station"], "garbage": ["garbage station"], "bin": ["garbage station"],
+        "house": ["building"], "wall": ["building"], "parking": ["parking lot"], "grass": ["lawn"],
+        "fence": ["railing"], "street": ["road"], "pavement": ["sidewalk"], "lamp": ["pole"],
+    }
+
+
+def _default_look_alikes() -> list[list[str]]:
+    return [["car", "police car", "jeep", "truck"], ["sign", "signboard", "billboard", "poster"],
+            ["garbage station", "cabinet", "vending machine"], ["bus station", "pavilion"]]
+
+
+@dataclass
+class GtConfig:
+    """Options of the ground-truth segmenter and its noise model."""
+
+    seed: int = 0  # seeds the noise (with instance id and pose)
+    classes: list[str] = field(default_factory=list)  # vocabulary for free prompts; empty: the classes the simulator reports
+    min_pixels: int = 12  # instances with fewer pixels are never detected
+    near_distance: float = 15.0  # metres; below this the noise is at its near level
+    far_distance: float = 100.0  # metres; beyond this the noise is at its far level
+    miss_near: float = 0.02  # miss probability up close
+    miss_far: float = 0.5  # miss probability at far_distance
+    confusion_near: float = 0.0  # look-alike confusion probability up close
+    confusion_far: float = 0.4  # look-alike confusion probability at far_distance
+    groups: dict[str, list[str]] = field(default_factory=_default_groups)  # prompt word -> classes it also names
+    look_alikes: list[list[str]] = field(default_factory=_default_look_alikes)  # classes confused with each other
+    ignore_classes: list[str] = field(default_factory=lambda: ["ground", "sky"])  # never detected
+
+
+class GtSegmenter(Segmenter):
+    """Prompted classes from the segmentation channel, with distance-dependent misses and confusions."""
+
+    name = "gt"
+    Config = GtConfig
+
+    def __init__(self, cfg: GtConfig):
+        super().__init__(cfg)
+        for key in ("miss_near", "miss_far", "confusion_near", "confusion_far"):
+            v = getattr(cfg, key)
+            if not 0.0 <= v <= 1.0:
+                raise AvosError(f"invalid segmenter.{key}={v}; must be a probability in [0, 1]")
+        if cfg.far_distance <= cfg.near_distance:
+            raise AvosError("segmenter.far_distance must be greater than segmenter.near_distance")
+        self._seen: list[str] = []
+        self._alike: dict[str, set[str]] = {}
+        for group in cfg.look_alikes:
+            for c in group:
+                self._alike.setdefault(c, set()).update(g for g in group if g != c)
+
+    def vocabulary(self) -> list[str]:
+        vocab = list(self.cfg.classes) or list(self._seen)
+        return [c for c in vocab if c not in self.cfg.ignore_classes]
+
+    def prompt_classes(self, prompt: str, classes: Sequence[str]) -> set[str]:
+        """The simulator classes a prompt names: exact, plural, group word, or a class inside the phrase."""
+        p = " ".join(prompt.lower().split())
+        lower = {c.lower(): c for c in classes}
+        for cand in (p, p[:-1] if p.endswith("s") else p):
+            if cand in lower:
+                return {lower[cand]}
+        if p in self.cfg.groups:
+            return {lower[c] for c in map(str.lower, self.cfg.groups[p]) if c in lower}
+        hits = [c for c in sorted(lower, key=len, reverse=True) if re.search(r"\b" + re.escape(c) + r"s?\b", p)]
+        if hits:
+            return {lower[hits[0]]}
+        words = [w for w in re.findall(r"[a-z]+", p) if w in self.cfg.groups]
+        return {lower[c] for w in words[-1:] for c in map(str.lower, self.cfg.groups[w]) if c in lower}
+
+    def _ramp(self, d: np.ndarray, near: float, far: float) -> np.ndarray:
+        t = np.clip((d - self.cfg.near_distance) / (self.cfg.far_distance - self.cfg.near_distance), 0.0, 1.0)
+        return near + (far - near) * t
+
+    def _uniforms(self, ids: np.ndarray, obs: Observation) -> np.ndarray:
+        p = obs.pose
+        key = f"{self.cfg.seed}:{round(p.x, 1)}:{round(p.y, 1)}:{round(p.z, 1)}:{round(p.yaw)}:{round(p.pitch)}"
+        seed = int.from_bytes(hashlib.sha256(key.encode()).digest()[:8], "little")
+        # one stream per view, indexed by instance id, so an instance's draws do not depend on which others are seen
+        out = np.empty((len(ids), 3))
+        for n, i in enumerate(ids):
+            out[n] = np.random.default_rng([seed, int(i) & 0xFFFFFFFF]).random(3)
+        return out
+
+    def segment(self, obs: Observation, prompts: Sequence[str]) -> Detections:
+        h, w = obs.depth.shape
+        seg = obs.segmentation
+        if seg is None:
+            raise AvosError("segmenter 'gt' needs the simulator's segmentation channel (Observation.segmentation is None)")
+        classes = list(seg.classes)
+        for c in classes:
+            if c not in self._seen:
+                self._seen.append(c)
+        prompt_of: dict[str, str] = {}
+        for pr in prompts:
+            for c in self.prompt_classes(pr, classes):
+                prompt_of.setdefault(c, pr)
+        if not prompt_of:
+            return Detections.empty(h, w)
+        inst = seg.instance.reshape(-1)
+        valid = inst >= 0
+        ids, first, counts = np.unique(inst[valid], return_index=True, return_counts=True)
+        if len(ids) == 0:
+            return Detections.empty(h, w)
+        sem = seg.semantic.reshape(-1)[np.flatnonzero(valid)[first]]
+        depth = obs.depth.reshape(-1)[valid].astype(np.float64)
+        order = np.argsort(inst[valid], kind="stable")
+        sorted_depth = depth[order]
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        med = np.array([np.median(sorted_depth[s:s + n]) for s, n in zip(starts, counts)])
+        u = self._uniforms(ids, obs)
+        p_miss = self._ramp(med, self.cfg.miss_near, self.cfg.miss_far)
+        p_conf = self._ramp(med, self.cfg.confusion_near, self.cfg.confusion_far)
+        labels, keep = [], []
+        for n, (iid, k) in enumerate(zip(ids, sem)):
+            cls = classes[k] if 0 <= k < len(classes) else None
+            if cls is None or cls in self.cfg.ignore_classes or counts[n] < self.cfg.min_pixels or u[n, 0] < p_miss[n]:
+                continue
+            alike = sorted(c for c in self._alike.get(cls, ()) if c in prompt_of)
+            if alike and u[n, 1] < p_conf[n]:
+                label = prompt_of[alike[int(u[n, 2] * len(alike)) % len(alike)]]
+            elif cls in prompt_of:
+                label = prompt_of[cls]
+            else:
+                continue
+            labels.append(label)
+            keep.append(n)
+        if not keep:
+            return Detections.empty(h, w)
+        sel = ids[keep]
+        masks = seg.instance[None, :, :] == sel[:, None, None]
+        boxes = np.zeros((len(sel), 4))
+        for j, m in enumerate(masks):
+            ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
+            boxes[j] = (xs[0], ys[0], xs[-1] + 1, ys[-1] + 1)
+        scores = np.clip(1.0 - 0.5 * p_miss[keep] - 0.3 * p_conf[keep], 0.05, 1.0)
+        return Detections(masks, boxes, labels, scores)
+
+
+@hookimpl
+def register_segmenters(register):
+    register(GtSegmenter)

@@ -1,1 +1,239 @@
-"""(being written: this plugin registers nothing yet)"""
+"""The offline reasoner: answers every typed query with commonsense tables and OpenCV, no network.
+
+Registered as ``llm`` ``offline``. It answers a query by calling ``query.answer_offline(self)``
+(the protocol of `avos_core.queries.OfflineKit`), so it only ever sees what the query
+carries: texts, the target image, the current view and its candidate regions, the advice.
+Deterministic for a seed: randomness comes from `rng(*keys)`, seeded by the seed and keys
+the query passes (task id, step), never from call order.
+"""
+from __future__ import annotations
+
+import hashlib
+import re
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any, Optional, Sequence
+
+import cv2
+import numpy as np
+
+from avos_core.errors import AvosError
+from avos_core.hookspecs import hookimpl
+from avos_core.interfaces import LLM
+from avos_core.types import Action
+
+from plugins.offline_llm import commonsense as CS
+
+DEFAULT_ACTIONS = ("forward", "random")
+_PHRASES = sorted(CS.WORDS, key=len, reverse=True)
+_PHRASE_RE = re.compile(r"\b(" + "|".join(re.escape(p) for p in _PHRASES) + r")\b")
+
+
+@dataclass
+class OfflineConfig:
+    """Options of the offline reasoner."""
+
+    seed: int = 0  # seeds every random choice (with the task id and step the query carries)
+    identify_threshold: float = 0.6  # confidence needed to call the target identified
+    min_region_fraction: float = 0.004  # a candidate smaller than this share of the view is trusted less
+    confirm_distance: float = 18.0  # metres; farther candidates are trusted less (look-alikes from afar)
+    target_crop: float = 0.6  # central share of the target image taken as the target's appearance
+    colour_weight: float = 0.7  # weight of the colour histogram vs ORB local features
+    default_action: str = "forward"  # when no advice is taken: forward (Go Forward if feasible) or random
+    mention_attraction: float = 0.8  # attraction of a class the target text mentions ("next to the wall")
+    look_alike_attraction: float = 0.6  # attraction of a class that looks like the target's from afar
+    unrelated_attraction: float = 0.05  # attraction of a class the table does not relate to the target
+
+
+class OfflineLLM(LLM):
+    """Commonsense + OpenCV answers to typed queries (see docs/prpsearcher.md)."""
+
+    name = "offline"
+    Config = OfflineConfig
+
+    def __init__(self, cfg: OfflineConfig):
+        super().__init__(cfg)
+        if cfg.default_action not in DEFAULT_ACTIONS:
+            raise AvosError(f"invalid llm.default_action={cfg.default_action!r}; valid: {', '.join(DEFAULT_ACTIONS)}")
+        if not 0.0 < cfg.target_crop <= 1.0:
+            raise AvosError(f"invalid llm.target_crop={cfg.target_crop}; must be in (0, 1]")
+        self.vocabulary = CS.CLASSES
+        self._orb = cv2.ORB_create(nfeatures=300)
+        self._target_cache: dict[int, Any] = {}
+
+    # -- the LLM interface --------------------------------------------------------------
+    def ask(self, query: Any, counters: Counter) -> Any:
+        kind = getattr(query, "kind", type(query).__name__)
+        answer = getattr(query, "answer_offline", None)
+        if answer is None:
+            raise AvosError(f"llm 'offline' cannot answer query kind {kind!r}: {type(query).__name__} "
+                            f"has no answer_offline(kit) method (see docs/prpsearcher.md, 'The offline protocol')")
+        counters["llm_calls"] += 1
+        counters[f"llm_calls_{kind}"] += 1
+        return answer(self)
+
+    # -- kit: text ------------------------------------------------------------------------
+    @staticmethod
+    def classes_in(text: str) -> list[tuple[int, str]]:
+        """(position, class) of every class a text names, in order."""
+        return [(m.start(), CS.WORDS[m.group(1)]) for m in _PHRASE_RE.finditer(text.lower())]
+
+    def canonical(self, label: str) -> Optional[str]:
+        """The table class a label means ('parked car' -> car), or None."""
+        low = " ".join(label.lower().split())
+        if low in CS.CLASSES:
+            return low
+        found = self.classes_in(low)
+        return found[-1][1] if found else None
+
+    def target_class(self, text: str, category: Optional[str]) -> Optional[str]:
+        allowed = CS.CATEGORY_CLASSES.get(category or "", ())
+        mentions = self.classes_in(text)
+        for _, c in mentions:
+            if not allowed or c in allowed:
+                return c
+        if allowed:
+            return allowed[0]
+        return mentions[0][1] if mentions else None
+
+    def _look_alikes(self, cls: Optional[str]) -> set[str]:
+        out: set[str] = set()
+        for group in CS.LOOK_ALIKE:
+            if cls in group:
+                out |= set(group)
+        out.discard(cls)
+        return out
+
+    def relatedness(self, cls: str, text: str, category: Optional[str]) -> float:
+        target = self.target_class(text, category)
+        label = " ".join(cls.lower().split())
+        if label in CS.CATEGORY_CLASSES and label not in CS.CLASSES:  # a coarse label (human-design prompts) covers all its classes
+            members = CS.CATEGORY_CLASSES[label]
+            if target in members:
+                return 1.0
+            return max(self.relatedness(m, text, category) for m in members) * 0.8
+        c = self.canonical(label)
+        if c is None:
+            return self.cfg.unrelated_attraction
+        if c == target:
+            return 1.0
+        mentioned = {k for _, k in self.classes_in(text)} - {target}
+        score = self.cfg.unrelated_attraction
+        if c in mentioned:
+            score = max(score, self.cfg.mention_attraction)
+        if c in self._look_alikes(target):
+            score = max(score, self.cfg.look_alike_attraction)
+        score = max(score, 0.75 * CS.NEAR.get(target or "", {}).get(c, 0.0))
+        return float(score)
+
+    def related_classes(self, text: str, category: Optional[str], max_classes: int = 10,
+                        vocabulary: Sequence[str] = ()) -> list[str]:
+        vocab = list(vocabulary) if vocabulary else list(CS.CLASSES)
+        target = self.target_class(text, category)
+        ranked = sorted(CS.CLASSES, key=lambda c: (-self.relatedness(c, text, category), CS.CLASSES.index(c)))
+        out = [c for c in ([target] if target else []) + ranked
+               if c in vocab and self.relatedness(c, text, category) > self.cfg.unrelated_attraction]
+        out = list(dict.fromkeys(out))
+        return out[: max(3, min(max_classes, len(out)))]
+
+    # -- kit: images ------------------------------------------------------------------------
+    def _hist(self, rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[np.ndarray]:
+        hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
+        m = None if mask is None else mask.astype(np.uint8) * 255
+        if m is not None and int(m.sum()) == 0:
+            return None
+        h = cv2.calcHist([hsv], [0, 1, 2], m, [18, 4, 4], [0, 180, 0, 256, 0, 256]).ravel()
+        s = h.sum()
+        return h / s if s > 0 else None
+
+    def _orb_desc(self, rgb: np.ndarray, mask: Optional[np.ndarray]):
+        gray = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+        scale = 160.0 / max(1, min(gray.shape))
+        if scale > 1.0:
+            gray = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_LINEAR)
+            if mask is not None:
+                mask = cv2.resize(mask.astype(np.uint8), (gray.shape[1], gray.shape[0]), interpolation=cv2.INTER_NEAREST)
+        m = None if mask is None else mask.astype(np.uint8) * 255
+        _, desc = self._orb.detectAndCompute(gray, m)
+        return desc
+
+    def _target_features(self, target_image: np.ndarray):
+        key = id(target_image)
+        hit = self._target_cache.get(key)
+        if hit is not None and hit[0] is target_image:
+            return hit[1], hit[2]
+        h, w = target_image.shape[:2]
+        f = self.cfg.target_crop
+        y0, x0 = int(h * (1 - f) / 2), int(w * (1 - f) / 2)
+        crop = target_image[y0: max(y0 + 1, h - y0), x0: max(x0 + 1, w - x0)]
+        feats = (self._hist(crop, None), self._orb_desc(crop, None))
+        self._target_cache = {key: (target_image, *feats)}
+        return feats
+
+    def appearance(self, target_image: np.ndarray, image: np.ndarray, box: Any = None, mask: Any = None) -> float:
+        """Histogram intersection of HSV colour (18x4x4 bins) blended with the ORB match rate."""
+        t_hist, t_desc = self._target_features(target_image)
+        if box is not None:
+            x0, y0, x1, y1 = (int(round(v)) for v in box)
+            x0, y0 = max(0, x0), max(0, y0)
+            x1, y1 = min(image.shape[1], max(x1, x0 + 1)), min(image.shape[0], max(y1, y0 + 1))
+            image = image[y0:y1, x0:x1]
+            mask = None if mask is None else np.asarray(mask)[y0:y1, x0:x1]
+        c_hist = self._hist(image, mask)
+        if t_hist is None or c_hist is None:
+            return 0.0
+        colour = float(np.minimum(t_hist, c_hist).sum())
+        c_desc = self._orb_desc(image, mask)
+        if t_desc is None or c_desc is None or len(t_desc) < 8 or len(c_desc) < 8:
+            return colour
+        pairs = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(c_desc, t_desc, k=2)
+        good = sum(1 for p in pairs if len(p) == 2 and p[0].distance < 0.75 * p[1].distance)
+        local = min(1.0, good / 20.0)
+        w = self.cfg.colour_weight
+        return w * colour + (1 - w) * local
+
+    def target_like(self, label: str, text: str, category: Optional[str]) -> bool:
+        target = self.target_class(text, category)
+        low = " ".join(label.lower().split())
+        if low in CS.CATEGORY_CLASSES and low not in CS.CLASSES:
+            return target in CS.CATEGORY_CLASSES[low]
+        c = self.canonical(low)
+        return c is not None and (c == target or c in self._look_alikes(target))
+
+    def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
+                 candidates: Sequence[Any]) -> tuple[bool, float, int]:
+        """Best candidate by appearance x size x distance trust; identified when over the threshold."""
+        if target_image is None or not candidates:
+            return False, 0.0, -1
+        area_view = float(view.shape[0] * view.shape[1])
+        best, best_i = 0.0, -1
+        for i, c in enumerate(candidates):
+            if not self.target_like(c.label, text, category):
+                continue
+            x0, y0, x1, y1 = c.box
+            area = float(c.mask.sum()) if c.mask is not None else max(0.0, (x1 - x0) * (y1 - y0))
+            size = min(1.0, area / (self.cfg.min_region_fraction * area_view))
+            trust = 1.0 if c.distance is None or c.distance <= self.cfg.confirm_distance \
+                else self.cfg.confirm_distance / c.distance
+            conf = self.appearance(target_image, view, c.box, c.mask) * size * trust
+            if conf > best:
+                best, best_i = conf, i
+        return best >= self.cfg.identify_threshold, float(best), best_i
+
+    # -- kit: choices ---------------------------------------------------------------------
+    def rng(self, *keys: Any) -> np.random.Generator:
+        digest = hashlib.sha256(":".join(map(str, (self.cfg.seed, *keys))).encode()).digest()
+        return np.random.default_rng(int.from_bytes(digest[:8], "little"))
+
+    def default_action(self, feasible: Sequence[Action], rng: np.random.Generator) -> Action:
+        moves = [a for a in feasible if a is not Action.STOP]
+        if self.cfg.default_action == "forward" and Action.GO_FORWARD in moves:
+            return Action.GO_FORWARD
+        if not moves:
+            return Action.TURN_LEFT
+        return moves[int(rng.integers(len(moves)))]
+
+
+@hookimpl
+def register_llms(register):
+    register(OfflineLLM)

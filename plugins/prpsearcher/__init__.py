@@ -1,1 +1,21 @@
-"""(being written: this plugin registers nothing yet)"""
+"""PRPSearcher (paper section 4): perceiver, reasoner and planner registered as ``prpsearcher``."""
+from avos_core.hookspecs import hookimpl
+
+from plugins.prpsearcher.perceiver import PRPPerceiver
+from plugins.prpsearcher.planner import PRPPlanner
+from plugins.prpsearcher.reasoner import PRPReasoner
+
+
+@hookimpl
+def register_perceivers(register):
+    register(PRPPerceiver)
+
+
+@hookimpl
+def register_reasoners(register):
+    register(PRPReasoner)
+
+
+@hookimpl
+def register_planners(register):
+    register(PRPPlanner)

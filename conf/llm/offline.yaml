@@ -1,0 +1,6 @@
+# The offline reasoner: commonsense table + OpenCV, no network, deterministic (docs/prpsearcher.md).
+name: offline
+seed: ${seed}
+identify_threshold: 0.6
+confirm_distance: 18.0
+default_action: forward

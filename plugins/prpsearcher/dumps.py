@@ -1,0 +1,56 @@
+"""Per-episode visual dumps: views with the advice drawn, top-down C and U with the trajectory."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from avos_core.images import write_png
+from avos_core.interfaces import Memory
+from avos_core.maps import VoxelGrid
+
+
+def write_view(path: Path, obs, query, answer) -> None:
+    img = np.ascontiguousarray(obs.rgb.copy())
+    for c in query.candidates:
+        x0, y0, x1, y1 = (int(v) for v in c.box)
+        cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), (255, 255, 0), 1)
+        cv2.putText(img, c.label, (x0, max(10, y0 - 2)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (255, 255, 0), 1)
+    lines = [f"exploit: {query.exploitation.action.value} p={query.exploitation.probability:.2f}" if query.exploitation
+             else "exploit: none",
+             f"explore: {query.exploration.action.value} r={query.exploration.probability:.3f}" if query.exploration
+             else "explore: none",
+             f"chosen: {answer.action.value} ({answer.source})"]
+    scale = max(0.35, img.shape[1] / 900)
+    for i, t in enumerate(lines):
+        y = int((i + 1) * 22 * scale) + 2
+        cv2.putText(img, t, (4, y), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3)
+        cv2.putText(img, t, (4, y), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1)
+    write_png(path, img)
+
+
+def _topdown_png(path: Path, values: np.ndarray, grid: VoxelGrid, trajectory, vmax: float) -> None:
+    img = np.clip(values / max(vmax, 1e-9), 0, 1)
+    img = (img.T[::-1] * 255).astype(np.uint8)  # rows = y (north up), cols = x
+    scale = max(1, int(600 / max(img.shape)))
+    col = cv2.applyColorMap(cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST),
+                            cv2.COLORMAP_VIRIDIS)
+    ny = grid.shape[1]
+    pts = []
+    for p in trajectory:
+        i = (p.x - grid.origin[0]) / grid.cell[0]
+        j = (p.y - grid.origin[1]) / grid.cell[1]
+        pts.append((int(i * scale), int((ny - j) * scale)))
+    if pts:
+        cv2.polylines(col, [np.array(pts, np.int32)], False, (255, 255, 255), 2)
+        cv2.circle(col, pts[0], 5, (0, 255, 0), -1)
+        cv2.circle(col, pts[-1], 5, (0, 0, 255), -1)
+    write_png(path, cv2.cvtColor(col, cv2.COLOR_BGR2RGB))
+
+
+def write_maps(directory: Path, memory: Memory) -> None:
+    traj = getattr(memory, "trajectory", [])
+    if hasattr(memory, "cognitive"):
+        _topdown_png(directory / "cognitive_topdown.png", memory.cognitive.topdown(), memory.cognitive.grid, traj, 1.0)
+    _topdown_png(directory / "uncertainty_topdown.png", memory.uncertainty.topdown(), memory.uncertainty.grid, traj, 1.0)

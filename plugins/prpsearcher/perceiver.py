@@ -1,0 +1,114 @@
+"""PRPSearcher perception: related semantics E_s, prompted segmentation, back-projection,
+the dynamic voxel semantic map (eq. 5) and the occupancy map."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from avos_core.errors import AvosError
+from avos_core.geometry import backproject
+from avos_core.interfaces import Memory, Perceiver
+from avos_core.maps import OccupancyMap, SemanticMap, VoxelGrid
+from avos_core.queries import Candidate, RelatedSemanticsQuery
+from avos_core.types import CATEGORIES, Observation, TaskView
+
+from plugins.prpsearcher.common import timed
+
+PROMPT_MODES = ("object_centric", "free", "human_design")
+
+
+@dataclass
+class PerceiverConfig:
+    """Options of the PRPSearcher perceiver."""
+
+    prompt_mode: str = "object_centric"  # object_centric (E_s), free (all segmenter classes), human_design (category labels)
+    human_design_labels: list[str] = field(default_factory=lambda: list(CATEGORIES))  # prompts of human_design
+    min_classes: int = 3  # E_s size asked for
+    max_classes: int = 10  # E_s size asked for
+    cell_xy: Optional[float] = None  # semantic cell, metres; None: the scene's x_interval_s (1 m)
+    cell_z: Optional[float] = None  # semantic cell height; None: the scene's z_interval_s
+    map_margin: float = 20.0  # metres the maps extend past the flight bounds (targets stand near the edge)
+    depth_stride: int = 2  # back-project every n-th pixel into the semantic map
+    count_background: bool = True  # undetected pixels vote too (False: argmax over E_s only, paper eq. 5 literally)
+    occupancy_cell: float = 2.0  # occupancy voxel size, metres
+    occupancy_stride: int = 4  # pixels per occupied-hit sample
+    free_stride: int = 16  # pixels per free-space ray
+    max_candidates: int = 8  # candidate regions passed to the planning query (largest first)
+
+
+class PRPPerceiver(Perceiver):
+    """Builds E_s once per task, then per step segments, back-projects and updates the maps."""
+
+    name = "prpsearcher"
+    Config = PerceiverConfig
+
+    def __init__(self, cfg: PerceiverConfig, llm=None, segmenter=None):
+        super().__init__(cfg, llm, segmenter)
+        if cfg.prompt_mode not in PROMPT_MODES:
+            raise AvosError(f"invalid agent.perceiver.prompt_mode={cfg.prompt_mode!r}; valid: {', '.join(PROMPT_MODES)}")
+
+    def reset(self, task: TaskView, memory: Memory) -> None:
+        if self.segmenter is None:
+            raise AvosError("agent 'prpsearcher' needs a segmenter (set segmenter=gt)")
+        if self.llm is None:
+            raise AvosError("agent 'prpsearcher' needs an llm (set llm=offline or a chat model)")
+        s = task.scene
+        memory.target_image = task.load_target_image()
+        vocab = tuple(self.segmenter.vocabulary())
+        if self.cfg.prompt_mode == "object_centric":
+            q = RelatedSemanticsQuery(task.target_text, memory.target_image, task.category,
+                                      self.cfg.min_classes, self.cfg.max_classes, vocab)
+            related = list(self.llm.ask(q, memory.counters))
+            prompts = related
+        elif self.cfg.prompt_mode == "free":
+            related, prompts = [], list(vocab)
+            if not prompts:
+                raise AvosError("prompt_mode=free needs a segmenter that lists its vocabulary (segmenter.classes)")
+        else:
+            related, prompts = [], list(self.cfg.human_design_labels)
+        memory.related, memory.prompts = related, prompts
+        cell_xy = self.cfg.cell_xy or s.x_interval_s
+        cell_z = self.cfg.cell_z or s.z_interval_s
+        grid = VoxelGrid.from_scene(s, cell_xy, cell_z, margin=self.cfg.map_margin)
+        memory.semantic = SemanticMap(grid, prompts, self.cfg.count_background)
+        occ_grid = VoxelGrid.from_scene(s, self.cfg.occupancy_cell, self.cfg.occupancy_cell, margin=self.cfg.map_margin)
+        memory.occupancy = OccupancyMap(occ_grid, self.cfg.occupancy_stride, self.cfg.free_stride)
+        memory.trajectory = []
+        memory.candidates = []
+
+    def perceive(self, obs: Observation, memory: Memory) -> None:
+        memory.trajectory.append(obs.pose)
+        with timed(memory, "segment"):
+            det = self.segmenter.segment(obs, memory.prompts)
+        with timed(memory, "backproject"):
+            pts, flat_px = backproject(obs.depth, obs.intrinsics, obs.pose, self.cfg.depth_stride, obs.max_depth)
+        with timed(memory, "semantic_update"):
+            sem = memory.semantic
+            index = [sem.add_class(lbl) for lbl in det.labels]
+            label_img = np.full(obs.depth.size, -1, np.int64)
+            for m in np.argsort(det.scores, kind="stable"):  # higher scores overwrite lower ones
+                label_img[det.masks[m].reshape(-1)] = index[m]
+            sem.update(pts, label_img[flat_px])
+        with timed(memory, "occupancy_update"):
+            memory.occupancy.update(obs)
+        memory.detections = det
+        memory.candidates = self._candidates(obs, det)
+        memory.points = pts
+
+    def _candidates(self, obs: Observation, det) -> list[Candidate]:
+        if len(det) == 0:
+            return []
+        areas = det.masks.reshape(len(det), -1).sum(axis=1)
+        out = []
+        for i in np.argsort(-areas)[: self.cfg.max_candidates]:
+            d = obs.depth[det.masks[i]]
+            d = d[d < obs.max_depth - 1e-3]
+            out.append(Candidate(tuple(float(v) for v in det.boxes[i]), det.labels[i], float(det.scores[i]),
+                                 float(np.median(d)) if len(d) else None, det.masks[i]))
+        return out
+
+    def finish(self, memory: Memory) -> None:
+        if memory.dump_dir is not None and hasattr(memory, "semantic"):
+            memory.semantic.write_ply(memory.dump_dir / "semantic_map.ply")

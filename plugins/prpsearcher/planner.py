@@ -1,0 +1,199 @@
+"""PRPSearcher planning: per-face uncertainty map, exploration advice (eq. 12-13), exploitation
+advice from the cognitive map (DBSCAN), and the IPT planning query (eq. 15)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from sklearn.cluster import DBSCAN
+
+from avos_core.errors import AvosError
+from avos_core.geometry import segment_blocked
+from avos_core.interfaces import Memory, Planner
+from avos_core.maps import ATTENUATIONS, UncertaintyMap, VoxelGrid, project, render_depth, visible_in_depth, \
+    visible_in_observation
+from avos_core.motion import action_toward, in_bounds_moves, predict
+from avos_core.queries import FALLBACKS, Advice, PlanningQuery
+from avos_core.types import Action, Decision, Observation, Pose, TaskView
+
+from plugins.prpsearcher import dumps
+from plugins.prpsearcher.common import timed
+
+
+@dataclass
+class PlannerConfig:
+    """Options of the PRPSearcher planner."""
+
+    theta: float = 0.1  # IPT threshold on Reward(a*) / initial total uncertainty
+    use_exploration: bool = True  # False: never give exploration advice (w/o exploration ablation)
+    use_exploitation: bool = True  # False: never give exploitation advice (w/o exploitation ablation)
+    exploit_threshold: float = 0.5  # exploitation advice only when max(C) exceeds this
+    dbscan_eps: float = 1.0  # DBSCAN radius in cells
+    dbscan_min_samples: int = 3  # DBSCAN core size
+    attenuation: str = "code"  # code: U *= 1 - exp(-alpha d / step_x) (released code); paper: U *= exp(-paper_alpha d)
+    alpha: float = 0.15  # attenuation coefficient of the code formula (per step_x)
+    paper_alpha: float = 0.015  # attenuation coefficient of the paper formula (per metre)
+    uncertainty_cell_xy: Optional[float] = None  # uncertainty cell, metres; None: the scene's x_interval
+    uncertainty_cell_z: Optional[float] = None  # uncertainty cell height; None: the scene's z_interval
+    view_range: Optional[float] = None  # metres a view reaches; None: the observation's depth clip
+    predict_width: int = 64  # width of the predicted depth images for candidate moves
+    clearance: float = 2.0  # metres kept from known obstacles when checking a move
+    fallback: str = "stop"  # answer after failed re-asks: stop (reference), exploitation, exploration, forward
+    goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped
+    dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
+
+
+class PRPPlanner(Planner):
+    """E-E balanced planning with the IPT prompt."""
+
+    name = "prpsearcher"
+    Config = PlannerConfig
+
+    def __init__(self, cfg: PlannerConfig, llm=None, segmenter=None):
+        super().__init__(cfg, llm, segmenter)
+        if cfg.attenuation not in ATTENUATIONS:
+            raise AvosError(f"invalid agent.planner.attenuation={cfg.attenuation!r}; valid: {', '.join(ATTENUATIONS)}")
+        if cfg.fallback not in FALLBACKS:
+            raise AvosError(f"invalid agent.planner.fallback={cfg.fallback!r}; valid: {', '.join(FALLBACKS)}")
+        if cfg.theta < 0:
+            raise AvosError(f"invalid agent.planner.theta={cfg.theta}; must be >= 0")
+
+    def reset(self, task: TaskView, memory: Memory) -> None:
+        if self.llm is None:
+            raise AvosError("agent 'prpsearcher' needs an llm (set llm=offline or a chat model)")
+        self.task, s = task, task.scene
+        grid = VoxelGrid.from_scene(s, self.cfg.uncertainty_cell_xy or s.x_interval,
+                                    self.cfg.uncertainty_cell_z or s.z_interval)
+        alpha = self.cfg.alpha if self.cfg.attenuation == "code" else self.cfg.paper_alpha
+        memory.uncertainty = UncertaintyMap(grid, self.cfg.attenuation, alpha, s.step_x)
+        memory.blocked = set()
+        memory.last = None
+        memory.goal, memory.goal_steps = None, 0
+        memory.advice_log = []
+        memory.counters["N_theta"] += 0
+
+    # -- uncertainty ------------------------------------------------------------------------
+    def _range(self, obs: Observation) -> float:
+        return float(self.cfg.view_range or obs.max_depth)
+
+    def _observe_uncertainty(self, obs: Observation, memory: Memory) -> None:
+        U = memory.uncertainty
+        flat = U.grid.cells_within(obs.pose.position, self._range(obs))
+        c = U.grid.center(flat)
+        vis = visible_in_observation(c, obs, 0.5 * float(np.linalg.norm(U.grid.cell)))
+        U.observe(flat[vis], obs.pose.position)
+
+    def _reward(self, pose: Pose, obs: Observation, memory: Memory, occ: np.ndarray, intr) -> float:
+        U = memory.uncertainty
+        rng = self._range(obs)
+        flat = U.grid.cells_within(pose.position, rng)
+        c = U.grid.center(flat)
+        u, v, z = project(c, pose, obs.intrinsics)
+        inview = (z > 0.1) & (u >= 0) & (u < obs.intrinsics.width) & (v >= 0) & (v < obs.intrinsics.height)
+        flat, c = flat[inview], c[inview]
+        near = occ[np.sum((occ - pose.position) ** 2, axis=1) <= rng * rng] if len(occ) else occ
+        depth = render_depth(near, float(memory.occupancy.grid.cell.max()), pose, intr, rng)
+        vis = visible_in_depth(c, depth, intr, pose, rng, 0.5 * float(np.linalg.norm(U.grid.cell)))
+        return U.reduction(flat[vis], pose.position)
+
+    # -- feasibility ------------------------------------------------------------------------
+    @staticmethod
+    def _key(p: Pose) -> tuple:
+        return (round(p.x, 1), round(p.y, 1), round(p.z, 1), round(p.yaw))
+
+    def _feasible(self, obs: Observation, memory: Memory) -> list[Action]:
+        pose, s = obs.pose, self.task.scene
+        last = memory.last
+        if last is not None and last[1] not in (Action.TURN_LEFT, Action.TURN_RIGHT) \
+                and self._key(last[0]) == self._key(pose):
+            memory.blocked.add((self._key(pose), last[1]))  # the simulator refused that move from here
+        pts = getattr(memory, "points", np.zeros((0, 3)))
+        pts = pts[:: max(1, len(pts) // 4000)] if len(pts) else pts
+        out = []
+        for a in in_bounds_moves(pose, s):
+            if (self._key(pose), a) in memory.blocked:
+                continue
+            if a not in (Action.TURN_LEFT, Action.TURN_RIGHT):
+                end = predict(pose, a, s).position
+                if memory.occupancy.segment_blocked(pose.position, end, self.cfg.clearance) or \
+                        segment_blocked(pts, pose.position, end, self.cfg.clearance):
+                    continue
+            out.append(a)
+        return out or [Action.TURN_LEFT, Action.TURN_RIGHT]
+
+    # -- advice -----------------------------------------------------------------------------
+    def _exploration(self, obs: Observation, memory: Memory, feasible: list[Action]) -> Optional[Advice]:
+        intr = obs.intrinsics.scaled(self.cfg.predict_width,
+                                     max(1, round(self.cfg.predict_width * obs.intrinsics.height / obs.intrinsics.width)))
+        occ = memory.occupancy.occupied_centers()
+        best, best_r = None, -1.0
+        for a in feasible:
+            r = self._reward(predict(obs.pose, a, self.task.scene), obs, memory, occ, intr)
+            if r > best_r:
+                best, best_r = a, r
+        frac = best_r / memory.uncertainty.initial_total
+        memory.last_reward_fraction = frac
+        if best is None or frac <= self.cfg.theta:
+            return None
+        return Advice(best, float(frac))
+
+    def _exploitation(self, obs: Observation, memory: Memory, feasible: list[Action]) -> Optional[Advice]:
+        cog = memory.cognitive
+        cells, top = cog.max_cells()
+        if top <= self.cfg.exploit_threshold or len(cells) == 0:
+            memory.goal, memory.goal_steps = None, 0
+            return None
+        idx = cog.grid.unflat(cells).astype(np.float64)
+        labels = DBSCAN(eps=self.cfg.dbscan_eps, min_samples=self.cfg.dbscan_min_samples).fit(idx).labels_ \
+            if len(idx) >= self.cfg.dbscan_min_samples else np.full(len(idx), -1)
+        if np.any(labels >= 0):
+            big = np.bincount(labels[labels >= 0]).argmax()
+            members = labels == big
+        else:
+            members = np.ones(len(idx), bool)
+        goal = cog.grid.center(cells[members]).mean(axis=0)
+        if memory.goal is not None and np.linalg.norm(goal - memory.goal) < self.task.scene.step_x:
+            memory.goal_steps += 1
+        else:
+            memory.goal_steps = 0
+        memory.goal = goal
+        if memory.goal_steps > self.cfg.goal_patience:
+            cog.recognise(cells[members])  # unreachable or never seen up close: give it up
+            memory.counters["goals_abandoned"] += 1
+            memory.goal, memory.goal_steps = None, 0
+            return self._exploitation(obs, memory, feasible)
+        return Advice(action_toward(obs.pose, goal, self.task.scene, feasible), float(top))
+
+    # -- the step -------------------------------------------------------------------------------
+    def plan(self, obs: Observation, memory: Memory) -> Decision:
+        with timed(memory, "uncertainty_observe"):
+            self._observe_uncertainty(obs, memory)
+        feasible = self._feasible(obs, memory)
+        explore = exploit = None
+        if self.cfg.use_exploration:
+            with timed(memory, "candidate_rewards"):
+                explore = self._exploration(obs, memory, feasible)
+        if self.cfg.use_exploitation:
+            with timed(memory, "dbscan"):
+                exploit = self._exploitation(obs, memory, feasible)
+        if explore is not None:
+            memory.counters["N_theta"] += 1
+        if exploit is not None:
+            memory.counters["exploitation_advice"] += 1
+        q = PlanningQuery(self.task.target_text, obs.rgb, tuple(feasible), memory.target_image, self.task.category,
+                          exploit, explore, list(getattr(memory, "candidates", [])), self.cfg.fallback,
+                          self.task.id, memory.step)
+        answer = self.llm.ask(q, memory.counters)
+        memory.counters[f"chose_{answer.source}"] += 1
+        memory.last = (obs.pose, answer.action)
+        memory.advice_log.append((exploit, explore, answer))
+        if memory.dump_dir is not None and self.cfg.dump_views:
+            dumps.write_view(memory.dump_dir / f"view_{memory.step:02d}.png", obs, q, answer)
+        return Decision(answer.action, answer.identified,
+                        {"source": answer.source, "exploit": exploit.action.value if exploit else None,
+                         "explore": explore.action.value if explore else None})
+
+    def finish(self, memory: Memory) -> None:
+        if memory.dump_dir is not None and hasattr(memory, "uncertainty"):
+            dumps.write_maps(memory.dump_dir, memory)

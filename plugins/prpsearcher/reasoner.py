@@ -1,0 +1,72 @@
+"""PRPSearcher reasoning: attraction A(c) per class, cognitive map C = A(S), denoising (eq. 8)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from avos_core.interfaces import Memory, Reasoner
+from avos_core.maps import CognitiveMap, visible_in_observation
+from avos_core.queries import AttractionQuery
+from avos_core.types import Observation, TaskView
+
+from plugins.prpsearcher.common import timed
+
+
+@dataclass
+class ReasonerConfig:
+    """Options of the PRPSearcher reasoner."""
+
+    denoise: bool = True  # mark seen cells near the UAV as recognised (C' = 0 for good)
+    recognition_factor: float = 1.9  # recognition distance = this x step_x (reference: 1.9)
+    visibility_margin: Optional[float] = None  # metres a cell centre may lie behind the measured depth; None: half a cell diagonal
+    requery_on_new_classes: bool = False  # ask the attraction again when the map gains classes (reference: once per task)
+
+
+class PRPReasoner(Reasoner):
+    """Attraction from one LLM query per task; recognised cells drop to 0 for good."""
+
+    name = "prpsearcher"
+    Config = ReasonerConfig
+
+    def reset(self, task: TaskView, memory: Memory) -> None:
+        self.task = task
+        memory.cognitive = CognitiveMap(memory.semantic)
+        self._asked: tuple[str, ...] = ()
+        self._ask(memory)
+
+    def _ask(self, memory: Memory) -> None:
+        classes = tuple(memory.semantic.classes)
+        if not classes or classes == self._asked:
+            return
+        q = AttractionQuery(classes, self.task.target_text, memory.target_image, self.task.category)
+        scores = dict(self.llm.ask(q, memory.counters))
+        memory.cognitive.set_attraction({**memory.cognitive.scores, **scores})
+        memory.attraction = memory.cognitive.scores
+        self._asked = classes
+
+    def reason(self, obs: Observation, memory: Memory) -> None:
+        with timed(memory, "cognitive_map"):
+            if self.cfg.requery_on_new_classes:
+                self._ask(memory)
+            if self.cfg.denoise:
+                self._denoise(obs, memory)
+
+    def _denoise(self, obs: Observation, memory: Memory) -> None:
+        cog = memory.cognitive
+        flat, c = cog.values()
+        live = flat[c > 0]
+        if len(live) == 0:
+            return
+        centres = cog.grid.center(live)
+        radius = self.cfg.recognition_factor * self.task.scene.step_x
+        near = np.sum((centres - obs.pose.position) ** 2, axis=1) <= radius * radius
+        if not np.any(near):
+            return
+        margin = self.cfg.visibility_margin
+        if margin is None:
+            margin = 0.5 * float(np.linalg.norm(cog.grid.cell))
+        seen = visible_in_observation(centres[near], obs, margin)
+        cog.recognise(live[near][seen])
+        memory.counters["recognised_cells"] += int(seen.sum())
