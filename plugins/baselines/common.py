@@ -1,0 +1,225 @@
+"""What the baselines share: the mapping perceiver, target identification and lattice navigation.
+
+Every baseline planner asks the same typed target-identification query as PRPSearcher each
+step and stops when it says the target is in view, so the comparison isolates the search
+strategy. Frontier planners (FBE, L3MVN, VLFM) differ only in how they pick a frontier.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import numpy as np
+
+from avos_core.errors import AvosError
+from avos_core.interfaces import Memory, Perceiver, Planner
+from avos_core.maps.frontiers import ActionLattice, Frontier, cluster_frontiers, frontier_mask
+from avos_core.motion import in_bounds_moves, predict
+from avos_core.types import Action, Decision, Detections, Observation, TaskView
+
+from plugins.baselines.mapping import CoarseMap, semantic_prompts
+from plugins.baselines.identify import identify_target
+
+
+@dataclass
+class MapConfig:
+    """Options of the baseline mapping perceiver."""
+
+    cell_xy: float = 0.0  # horizontal voxel size (m); 0: the scene's x_interval
+    cell_z: float = 0.0  # vertical voxel size (m); 0: the scene's z_interval
+    ray_columns: int = 40  # rays cast across the image width to carve free space (rows in proportion)
+    sky_is_free: bool = True  # rays without a hit (sky, beyond the depth clip) carve free space to max depth
+    segment: bool = False  # run the segmenter and keep per-voxel class counts (L3MVN, STMR)
+    prompts: str = "vocabulary"  # segmenter prompts: vocabulary (every class it knows) or related (related-semantics query)
+
+
+class MappingPerceiver(Perceiver):
+    """Occupancy (unknown / free / occupied) and, optionally, per-voxel class labels."""
+
+    name = "baseline_map"
+    Config = MapConfig
+
+    def __init__(self, cfg: Any, llm=None, segmenter=None):
+        super().__init__(cfg, llm, segmenter)
+        if cfg.prompts not in ("vocabulary", "related"):
+            raise AvosError(f"invalid config agent.perceiver.prompts={cfg.prompts!r}; valid: vocabulary, related")
+        if cfg.ray_columns < 1:
+            raise AvosError("invalid config agent.perceiver.ray_columns: must be >= 1")
+
+    def reset(self, task: TaskView, memory: Memory) -> None:
+        s = task.scene
+        memory.map = CoarseMap(s, self.cfg.cell_xy or s.x_interval, self.cfg.cell_z or s.z_interval,
+                               self.cfg.ray_columns, self.cfg.sky_is_free)
+        memory.prompts = []
+        if self.cfg.segment:
+            if self.segmenter is None:
+                raise AvosError("agent.perceiver.segment is true but no segmenter is configured (segmenter=gt)")
+            memory.prompts = semantic_prompts(self.cfg.prompts, task, self.segmenter, self.llm, memory.counters)
+            memory.map.set_classes(memory.prompts)
+
+    def perceive(self, obs: Observation, memory: Memory) -> None:
+        labels = None
+        if self.cfg.segment and memory.prompts:
+            det = self.segmenter.segment(obs, memory.prompts)
+            if len(det):
+                # label_image lets later masks win: put the most confident last
+                order = np.argsort(det.scores, kind="stable")
+                det = Detections(det.masks[order], det.boxes[order], [det.labels[i] for i in order], det.scores[order])
+            labels = det.label_image(memory.prompts)
+            memory.detections = det
+        memory.labels_image = labels
+        memory.map.integrate(obs, labels)
+
+
+def require_map(memory: Memory, who: str) -> CoarseMap:
+    m = getattr(memory, "map", None)
+    if m is None:
+        raise AvosError(f"{who} needs the baseline mapping perceiver (agent.perceiver.name: baseline_map)")
+    return m
+
+
+@dataclass
+class NavConfig:
+    """Options every baseline planner shares."""
+
+    face_travel: bool = True  # turn toward sideways hops so the forward camera sees where the UAV flies
+    edge_samples: int = 2  # points checked against known obstacles between two lattice nodes
+
+
+class BaselinePlanner(Planner):
+    """Target identification, refused-move bookkeeping and lattice navigation for the baselines."""
+
+    name = ""
+
+    def reset(self, task: TaskView, memory: Memory) -> None:
+        self.task = task
+        self.scene = task.scene
+        self.lattice = ActionLattice(task.scene, task.start_pose, self.cfg.edge_samples)
+        self.prev: Optional[tuple[Any, Action]] = None
+        self.target_image = task.load_target_image()
+
+    def _note_refusal(self, obs: Observation, memory: Memory) -> None:
+        if self.prev is None:
+            return
+        pose, action = self.prev
+        if action in (Action.TURN_LEFT, Action.TURN_RIGHT, Action.STOP):
+            return
+        if np.linalg.norm(obs.pose.position - pose.position) < 1e-3:
+            a = self.lattice.node_of(pose.position)
+            b = self.lattice.node_of(predict(pose, action, self.scene).position)
+            if a != b:
+                self.lattice.mark_refused(a, b)
+            memory.counters["refused_moves"] += 1
+
+    def plan(self, obs: Observation, memory: Memory) -> Decision:
+        self._note_refusal(obs, memory)
+        if identify_target(self.llm, obs, self.task, self.target_image, memory):
+            self.prev = None
+            return Decision(Action.STOP, target_identified=True)
+        action, info = self.choose(obs, memory)
+        self.prev = (obs.pose, action)
+        return Decision(action, info=info)
+
+    def choose(self, obs: Observation, memory: Memory) -> tuple[Action, dict]:
+        raise NotImplementedError
+
+    # navigation helpers -------------------------------------------------------------------
+
+    def paths(self, obs: Observation, memory: Memory) -> tuple[int, np.ndarray, np.ndarray]:
+        m = require_map(memory, type(self).__name__)
+        src = self.lattice.node_of(obs.pose.position)
+        dist, pred = self.lattice.shortest_paths(src, m.blocked)
+        return src, dist, pred
+
+    def goal_nodes(self, points: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For each point, the reachable lattice node nearest to it and its path cost (inf if none).
+
+        The cost is the path length plus the straight remainder, so a goal inside an obstacle
+        still ranks by how far the UAV must fly to get next to it.
+        """
+        pts = np.asarray(points, float).reshape(-1, 3)
+        reach = np.flatnonzero(np.isfinite(dist))
+        if len(reach) == 0 or len(pts) == 0:
+            return np.full(len(pts), -1), np.full(len(pts), np.inf)
+        pos = self.lattice.positions[reach]
+        d2 = np.sum((pos[None, :, :] - pts[:, None, :]) ** 2, axis=2)
+        best = np.argmin(d2, axis=1)
+        nodes = reach[best]
+        return nodes, dist[nodes] + np.sqrt(d2[np.arange(len(pts)), best])
+
+    def step_toward(self, obs: Observation, src: int, goal: int, pred: np.ndarray) -> Optional[Action]:
+        hop = self.lattice.first_hop(pred, src, goal)
+        if hop is None:
+            return None
+        return self.lattice.move_action(obs.pose, src, hop, self.cfg.face_travel)
+
+    def move_clear(self, obs: Observation, action: Action, memory: Memory) -> bool:
+        """A move stays in bounds, crosses no known obstacle and was never refused from here."""
+        if action in (Action.TURN_LEFT, Action.TURN_RIGHT, Action.STOP):
+            return True
+        if action not in in_bounds_moves(obs.pose, self.scene):
+            return False
+        m = require_map(memory, type(self).__name__)
+        end = predict(obs.pose, action, self.scene).position
+        seg = obs.pose.position + np.linspace(0.2, 1.0, 4)[:, None] * (end - obs.pose.position)
+        if m.blocked(seg).any():
+            return False
+        return (self.lattice.node_of(obs.pose.position), self.lattice.node_of(end)) not in self.lattice.refused
+
+    def wander(self, obs: Observation, memory: Memory) -> Action:
+        """No goal: fly forward while the way is known clear, otherwise turn left."""
+        return Action.GO_FORWARD if self.move_clear(obs, Action.GO_FORWARD, memory) else Action.TURN_LEFT
+
+
+@dataclass
+class FrontierConfig(NavConfig):
+    """Options shared by the frontier planners."""
+
+    keep: int = 5  # keep this many of the largest frontier clusters (PONI: 5)
+    min_size: int = 3  # drop frontier clusters with fewer voxels
+    replan_every: int = 10  # choose a new frontier after this many steps even if it was not reached
+
+
+class FrontierPlanner(BaselinePlanner):
+    """Go to a chosen frontier over the action lattice; replan on arrival or every K steps."""
+
+    def reset(self, task: TaskView, memory: Memory) -> None:
+        super().reset(task, memory)
+        self.goal: Optional[int] = None
+        self.goal_age = 0
+
+    def frontiers(self, memory: Memory) -> list[Frontier]:
+        m = require_map(memory, type(self).__name__)
+        mask = frontier_mask(m.free_grid(), m.unknown_grid())
+        return cluster_frontiers(mask, m.origin, m.cell, self.cfg.min_size, self.cfg.keep)
+
+    def select(self, frontiers: list[Frontier], costs: np.ndarray, obs: Observation, memory: Memory) -> int:
+        """Index of the frontier to go to (costs are path lengths in metres, inf = unreachable)."""
+        raise NotImplementedError
+
+    def choose(self, obs: Observation, memory: Memory) -> tuple[Action, dict]:
+        src, dist, pred = self.paths(obs, memory)
+        replan = self.goal is None or self.goal == src or self.goal_age >= self.cfg.replan_every \
+            or not np.isfinite(dist[self.goal])
+        info: dict = {}
+        if replan:
+            self.goal, self.goal_age = None, 0
+            fr = self.frontiers(memory)
+            memory.counters["replans"] += 1
+            if fr:
+                nodes, costs = self.goal_nodes(np.stack([f.waypoint for f in fr]), dist)
+                usable = (nodes >= 0) & (nodes != src) & np.isfinite(costs)
+                if usable.any():
+                    costs = np.where(usable, costs, np.inf)
+                    k = self.select(fr, costs, obs, memory)
+                    if 0 <= k < len(fr) and np.isfinite(costs[k]):
+                        self.goal = int(nodes[k])
+                        info["frontier"] = fr[k].waypoint.round(1).tolist()
+        self.goal_age += 1
+        if self.goal is not None:
+            a = self.step_toward(obs, src, self.goal, pred)
+            if a is not None:
+                return a, info
+            self.goal = None
+        memory.counters["wander_steps"] += 1
+        return self.wander(obs, memory), info

@@ -1,0 +1,105 @@
+"""STMR (Gao et al. 2024) reproduced from its description, as the paper's authors did: masks of the
+instruction-related classes projected into a top-down semantic map; a local window around the UAV
+is given to the LLM as a small label matrix with landmark distances, and the LLM reasons step by
+step to an action."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from avos_core.baseline_queries import MatrixActionQuery
+from avos_core.errors import AvosError
+from avos_core.interfaces import Memory
+from avos_core.types import Action, Observation
+
+from plugins.baselines.common import BaselinePlanner, NavConfig, require_map
+
+
+
+def egocentric_direction(bearing_deg: np.ndarray) -> np.ndarray:
+    """Names for bearings (degrees, positive = left of the heading)."""
+    b = np.asarray(bearing_deg, float)
+    a = np.abs(b)
+    name = np.where(a <= 22.5, "ahead", np.where(a <= 67.5, "ahead-", np.where(a <= 112.5, "", np.where(a <= 157.5, "behind-", "behind"))))
+    side = np.where(b > 0, "left", "right")
+    return np.where((a <= 22.5) | (a > 157.5), name, np.char.add(name.astype(str), side))
+
+
+@dataclass
+class STMRConfig(NavConfig):
+    """Options of the STMR planner."""
+
+    window: int = 20  # the label matrix is window x window cells around the UAV (STMR: about 20x20)
+    cell: float = 0.0  # metres per matrix cell; 0: step_x / 2
+    max_landmarks: int = 10  # nearest landmark instances listed with distance and direction
+
+
+class STMRPlanner(BaselinePlanner):
+    """Top-down landmark matrix -> chain-of-thought matrix query -> action."""
+
+    name = "stmr"
+    Config = STMRConfig
+
+    def reset(self, task, memory: Memory) -> None:
+        super().reset(task, memory)
+        if self.cfg.window < 4 or self.cfg.window > 60:
+            raise AvosError(f"invalid config agent.planner.window={self.cfg.window}; valid: 4 to 60")
+
+    def top_down(self, memory: Memory) -> tuple[np.ndarray, np.ndarray]:
+        """Per map column: the label of the highest labelled voxel (-1 none) and whether it holds an obstacle."""
+        m = require_map(memory, "stmr")
+        lab = m.labels().reshape(m.shape)
+        has = lab >= 0
+        k = m.shape[2] - 1 - np.argmax(has[:, :, ::-1], axis=2)
+        top = np.take_along_axis(lab, k[..., None], axis=2)[..., 0]
+        top = np.where(has.any(axis=2), top, -1)
+        return top, m.state.reshape(m.shape)
+
+    def matrix(self, obs: Observation, memory: Memory):
+        m = require_map(memory, "stmr")
+        n = self.cfg.window
+        cell = self.cfg.cell or self.scene.step_x / 2.0
+        top, state = self.top_down(memory)
+        r, c = np.mgrid[0:n, 0:n]
+        fwd = (n / 2.0 - r - 0.5) * cell
+        left = (n / 2.0 - c - 0.5) * cell
+        h, lft = obs.pose.heading(), np.array([-obs.pose.heading()[1], obs.pose.heading()[0], 0.0])
+        pts = obs.pose.position + fwd[..., None] * h + left[..., None] * lft
+        flat, ok = m.index(pts.reshape(-1, 3))
+        ijk = np.stack(np.unravel_index(flat, m.shape), axis=1)
+        lab = np.where(ok, top[ijk[:, 0], ijk[:, 1]], -1)
+        occ = np.where(ok, state.reshape(-1)[flat] == 2, True)
+        codes = np.where(lab >= 0, (lab + 1).astype(str), np.where(occ, "#", "."))
+        codes = codes.reshape(n, n)
+        centre = n // 2
+        codes[centre, centre] = "U"
+        used = np.unique(lab[lab >= 0])
+        legend = {str(int(i) + 1): m.classes[int(i)] for i in used}
+        # nearest landmark instance per class, with distance and direction
+        sel = np.flatnonzero(lab >= 0)
+        marks: list[tuple[str, float, str]] = []
+        if len(sel):
+            d = np.hypot(fwd.ravel()[sel], left.ravel()[sel])
+            b = np.degrees(np.arctan2(left.ravel()[sel], fwd.ravel()[sel]))
+            names = egocentric_direction(b)
+            order = np.argsort(d, kind="stable")
+            seen = set()
+            for i in order:
+                cls = m.classes[int(lab[sel[i]])]
+                if cls in seen:
+                    continue
+                seen.add(cls)
+                marks.append((cls, float(d[i]), str(names[i])))
+                if len(marks) >= self.cfg.max_landmarks:
+                    break
+        return [list(row) for row in codes], legend, marks, cell
+
+    def choose(self, obs: Observation, memory: Memory) -> tuple[Action, dict]:
+        grid, legend, marks, cell = self.matrix(obs, memory)
+        actions = [a for a in Action.moves() if self.move_clear(obs, a, memory)]
+        q = MatrixActionQuery(self.task.target_text, grid, legend, marks, cell, actions, float(obs.pose.z),
+                              self.task.category)
+        ans = self.llm.ask(q, memory.counters)
+        memory.counters["landmarks_in_window"] += len(marks)
+        return ans.action, {"reasoning": ans.reasoning[-300:]}
