@@ -161,6 +161,10 @@ class World:
                           "normal": vec((0, 0, 0)), "impact_point": vec((0, 0, 0)), "position": vec((0, 0, 0)),
                           "object_name": "", "object_id": -1}
 
+    def add(self, box: Box, seg_id: int = 200) -> None:
+        self.boxes.append(box)
+        self.seg_ids[box.name] = seg_id
+
     def blocked(self, p: np.ndarray, margin: float = 0.5) -> Optional[Box]:
         for b in self.boxes:
             if np.all(p >= np.array(b.lo) - margin) and np.all(p <= np.array(b.hi) + margin):
@@ -460,3 +464,40 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+
+
+# ---------------------------------------------------------------------- task files for the tests
+# the UAV starts at NED (0, -20, -5) facing north; the target car sits 30 m ahead
+TASK_WORLD = [
+    Box("Building_A", (10.0, -45.0, -15.0), (20.0, -30.0, 0.0), (200, 180, 150)),
+    Box("TargetCar_1", (30.0, -22.0, -2.0), (34.0, -18.0, 0.0), (200, 30, 30)),
+    Box("Tree_7", (-20.0, -12.0, -6.0), (-18.0, -10.0, 0.0), (40, 140, 40)),
+]
+
+
+def task_world() -> World:
+    return World(boxes=list(TASK_WORLD))
+
+
+def write_published_tasks(directory: Path, with_scene_5: bool = False) -> Path:
+    """A task file in the published CityAVOS schema (AirSim NED positions) with a scenes.json whose
+    record is in the published records' flipped frame (y and z negated), like records 1-3."""
+    import json
+
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "scenes.json").write_text(json.dumps([{
+        "x_min": -40, "x_max": 60, "y_min": 10, "y_max": 40, "z_min": 1, "z_max": 30, "x_interval": 5,
+        "z_interval": 5, "x_interval_s": 1, "z_interval_s": 1, "step_x": 10, "step_z": 5, "step_all": 8}]))
+    img = directory / "target_image" / "Scene1" / "RedCar.png"
+    img.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(img), np.full((8, 8, 3), 30, np.uint8))
+    base = {"scene_id": "1", "mission_grade": "1", "target_pos": [32.0, -20.0, -1.0], "target_text": "a red car",
+            "target_image_path": "data/target_image/Scene1/RedCar.png"}
+    yaws = [0, 90, 1.5707963267948966]  # the last one is a radian copy, as in the published 2420 file
+    tasks = [dict(base, mission_id=str(i + 1), initial_pos=[0.0, -20.0, -5.0, 0, 0, y]) for i, y in enumerate(yaws)]
+    if with_scene_5:
+        tasks.append(dict(base, mission_id="4", scene_id="5", initial_pos=[0.0, -20.0, -5.0, 0, 0, 0]))
+    path = directory / "tasks.json"
+    path.write_text(json.dumps(tasks))
+    (directory / "objects.json").write_text(json.dumps({"RedCar": "TargetCar_1"}))
+    return path
