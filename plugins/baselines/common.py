@@ -51,14 +51,22 @@ class MappingPerceiver(Perceiver):
         memory.map = CoarseMap(s, self.cfg.cell_xy or s.x_interval, self.cfg.cell_z or s.z_interval,
                                self.cfg.ray_columns, self.cfg.sky_is_free)
         memory.prompts = []
+        memory.detections = None
         if self.cfg.segment:
             if self.segmenter is None:
                 raise AvosError("agent.perceiver.segment is true but no segmenter is configured (segmenter=gt)")
-            memory.prompts = semantic_prompts(self.cfg.prompts, task, self.segmenter, self.llm, memory.counters)
-            memory.map.set_classes(memory.prompts)
+            if self.cfg.prompts == "related" or self.segmenter.vocabulary():
+                memory.prompts = semantic_prompts(self.cfg.prompts, task, self.segmenter, self.llm, memory.counters)
+                memory.map.set_classes(memory.prompts)
 
     def perceive(self, obs: Observation, memory: Memory) -> None:
         labels = None
+        if self.cfg.segment and not memory.prompts and self.cfg.prompts == "vocabulary":
+            # a segmenter that learns its classes from the sensor (gt) knows none before its first
+            # frame: one call without prompts lets it read them, then its whole vocabulary is the prompt
+            self.segmenter.segment(obs, [])
+            memory.prompts = semantic_prompts("vocabulary", memory.task, self.segmenter, self.llm, memory.counters)
+            memory.map.set_classes(memory.prompts)
         if self.cfg.segment and memory.prompts:
             det = self.segmenter.segment(obs, memory.prompts)
             if len(det):
