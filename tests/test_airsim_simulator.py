@@ -183,6 +183,9 @@ def test_legacy_api_is_detected(tasks):
         sim.reset(sim.prepare_task(tasks[0]))
         assert sim.api == "legacy"
         assert [p for m, p in srv.calls if m == "simGetImages"][-1][1:] == [""]
+        with pytest.raises(AvosError, match="another episode of this run already flies vehicle ''.*runner.concurrency=1"):
+            make_sim(srv.port).reset(tasks[0])
+        sim.close()
         with pytest.raises(AvosError, match="invalid number of arguments"):
             make_sim(srv.port, api="current").reset(tasks[0])
         with pytest.raises(AvosError, match="external_camera=true needs"):

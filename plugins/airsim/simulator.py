@@ -11,7 +11,9 @@ import dataclasses
 import json
 import logging
 import math
+import threading
 import time
+import weakref
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -39,6 +41,9 @@ VISIBILITY = ("auto", "segmentation", "depth")
 APIS = ("auto", "current", "legacy")
 BOX_KEYS = ("x_min", "x_max", "y_min", "y_max", "z_min", "z_max")
 MAX_BACKOFF_S = 8.0
+# AirSim has one vehicle per name: two episodes of this process must not fly it at once
+_DRIVERS: dict[tuple[str, int, str], "weakref.ref[AirSimSimulator]"] = {}
+_DRIVERS_LOCK = threading.Lock()
 
 
 class AirSimError(AvosError):
@@ -226,9 +231,9 @@ class AirSimSimulator(Simulator):
             candidates = [(_scene_in(scene, frame), frame)]
         else:
             if not np.all(np.isfinite(task.scene.bounds_min)) or not np.all(np.isfinite(task.scene.bounds_max)):
-                return None, (f"scene {sid} has no scene record (no bounds or step sizes); give one as "
-                              f"simulator.scenes.'{sid}' = {{x_min, x_max, y_min, y_max, z_min, z_max, step_x, step_z, frame}} "
-                              f"or leave the scene out with dataset.scene")
+                return None, (f"scene {sid} has no scene record (no bounds or step sizes); give one with "
+                              f"+simulator.scenes.{sid}={{x_min:..,x_max:..,y_min:..,y_max:..,z_min:..,z_max:..,step_x:..,"
+                              f"step_z:..,frame:airsim_ned}} or leave the scene out with dataset.scene (docs/airsim.md)")
             frames = SCENE_FRAMES[1:] if self.cfg.scene_frame == "auto" else (self.cfg.scene_frame,)
             candidates = [(_scene_in(task.scene, f), f) for f in frames]
         for scene, _ in candidates:
@@ -325,6 +330,7 @@ class AirSimSimulator(Simulator):
         """Connect and set the simulator up; after a reconnect, put the episode's state back."""
         if self.client.connected and self._ready:
             return
+        self._claim_vehicle()
         self._ready = False
         self._fov.clear()
         self._seg_reset = False
@@ -336,10 +342,21 @@ class AirSimSimulator(Simulator):
         self.sessions += 1
         if self.sessions > 1 and self.task is not None and self.vehicle is not None:
             # a reconnect: the simulator may have restarted and forgotten the episode
-            log.warning("airsim: reconnected to %s; restoring the UAV pose and the target's segmentation id",
-                        self.client.address)
+            log.warning("airsim: reconnected to %s; restoring the episode (UAV pose%s)", self.client.address,
+                        ", target segmentation id" if self._seg_target else "")
             self._setup_segmentation(self.task, direct=True)
             self.client.call("simSetVehiclePose", self._to_api(self.vehicle), True, self.cfg.vehicle_name)
+
+    def _claim_vehicle(self) -> None:
+        key = (self.cfg.host, int(self.cfg.port), self.cfg.vehicle_name)
+        with _DRIVERS_LOCK:
+            ref = _DRIVERS.get(key)
+            other = ref() if ref is not None else None
+            if other is not None and other is not self and other.client.connected:
+                raise AirSimError(f"airsim: another episode of this run already flies vehicle {self.cfg.vehicle_name!r} at "
+                                  f"{self.client.address}; AirSim has one vehicle per name: use runner.concurrency=1 "
+                                  f"and runner.workers=1")
+            _DRIVERS[key] = weakref.ref(self)
 
     def _call(self, method: str, *args: Any, timeout: Optional[float] = None) -> Any:
         """One RPC with bounded reconnects (exponential backoff) on a lost connection or a timeout."""
@@ -532,3 +549,8 @@ class AirSimSimulator(Simulator):
     def close(self) -> None:
         self.client.close()
         self._ready = False
+        with _DRIVERS_LOCK:
+            key = (self.cfg.host, int(self.cfg.port), self.cfg.vehicle_name)
+            ref = _DRIVERS.get(key)
+            if ref is not None and ref() is self:
+                del _DRIVERS[key]
