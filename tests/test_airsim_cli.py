@@ -58,7 +58,7 @@ def test_server_killed_mid_episode_and_restarted(published, tmp_path):
         assert srv.restarts == 1
     recs = read_jsonl(out / "results.jsonl")
     assert [r["task_id"] for r in recs] == ["1", "2", "3"] and not any(r["error"] for r in recs), recs
-    assert "reconnecting" in p.stdout + p.stderr and "restoring the UAV pose" in p.stdout + p.stderr
+    assert "reconnecting" in p.stdout + p.stderr and "restoring the episode (UAV pose, target segmentation id)" in p.stdout + p.stderr
 
 
 def test_server_gone_records_errors_then_retry_errors_reruns_them(published, tmp_path):
