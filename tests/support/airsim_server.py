@@ -408,7 +408,7 @@ class FakeAirSim:
     def _images(self, requests: list, vehicle: str, external: bool = False) -> list:
         n = 3 if self.api == "current" else 2
         self._vehicle(vehicle, "simGetImages", n)
-        out = []
+        out, renders = [], {}
         for r in requests:
             r = _check_map("simGetImages", n, r, ("camera_name", "image_type", "pixels_as_float", "compress"),
                            "ImageRequest")
@@ -417,7 +417,9 @@ class FakeAirSim:
             as_float = _typed("simGetImages", n, r["pixels_as_float"], bool, "pixels_as_float")
             compress = _typed("simGetImages", n, r["compress"], bool, "compress")
             self._camera(cam, "simGetImages", n)
-            rgb, depth, seg = self.render(cam)
+            if cam not in renders:  # one render per camera and call, like one frame
+                renders[cam] = self.render(cam)
+            rgb, depth, seg = renders[cam]
             pos, q = self._cam_pose(cam)
             resp = {"image_data_uint8": b"", "image_data_float": [], "camera_position": vec(pos),
                     "camera_orientation": quat(q), "time_stamp": time.time_ns(), "message": "",
