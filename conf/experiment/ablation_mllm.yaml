@@ -4,6 +4,8 @@
 # to start and lists the missing variables. Summary: summary.md (core) and llm_summary.md.
 defaults:
   - override /agent: prpsearcher
+  # the sweep replaces it per job; set here so that llm.* fields (llm.budget_usd=...) are known on the command line
+  - override /llm: gpt4o
 
 hydra:
   mode: MULTIRUN

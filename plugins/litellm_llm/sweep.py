@@ -96,15 +96,17 @@ def write_llm_summary(sweep_dir: Path, runs: list[dict[str, Any]]) -> None:
     cols = ["method", "n", "errors", "SR", "MSS", "SPL", "NE", "calls_per_step", "llm_reasks", "llm_fallbacks",
             "llm_transport_retries", "llm_prompt_tokens", "llm_completion_tokens", "llm_cost_usd", "llm_cost_unknown"]
 
-    def fmt(v: Any) -> str:
+    def fmt(col: str, v: Any) -> str:
         if v is None:
             return "-"
-        if isinstance(v, float):
-            return f"{v:.4f}" if abs(v) < 1 and v else f"{v:.2f}"
-        return str(v)
+        if col in ("SR", "MSS", "SPL", "NE", "calls_per_step"):
+            return f"{v:.2f}"
+        if col == "llm_cost_usd":
+            return f"{v:.4f}"
+        return str(v) if isinstance(v, str) else str(int(round(v)))
 
     md = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    md += ["| " + " | ".join(fmt(r[c]) for c in cols) + " |" for r in rows]
+    md += ["| " + " | ".join(fmt(c, r[c]) for c in cols) + " |" for r in rows]
     missing = [f"- {run['label']}: {run.get('error') or 'no metrics.json'}" for run in runs if not run.get("metrics")]
     text = "# MLLM comparison (Total, as the paper's Table 4; LLM figures are run totals)\n\n" + "\n".join(md) + "\n"
     if missing:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
@@ -90,19 +90,6 @@ class ProbePlanner(Planner):
         q = ProbeAction(memory.step, self.task.target_text, memory.probe_objects, memory.probe_target, obs.rgb)
         action = self.llm.ask(q, memory.counters)
         return Decision(action, target_identified=action is Action.STOP)
-
-
-def probe_answer(body: dict[str, Any]) -> str:
-    """A deterministic server answer for the probe's prompts (an action that depends on the step)."""
-    from openai_server import last_user_text
-
-    text = last_user_text(body)
-    if "List objects" in text:
-        return "Building. Red car. Road."
-    m = re.search(r"Step (\d+)", text)
-    step = int(m.group(1)) if m else 0
-    seq = ["go forward", "Turn Left.", "I choose: Go Up", "GO FORWARD", "go right", "Turn right"]
-    return "Stop" if step >= 5 else seq[step % len(seq)]
 
 
 @hookimpl

@@ -23,6 +23,7 @@ import argparse
 import hashlib
 import json
 import random
+import re
 import socket
 import threading
 import time
@@ -81,6 +82,50 @@ def share_faults(share: float, seed: int = 0, kinds: Iterable[str] = ("malformed
         return kinds[r.randrange(len(kinds))] if r.random() < share else None
 
     return fn
+
+
+def _h(text: str) -> int:
+    return int(hashlib.sha256(text.encode()).hexdigest()[:8], 16)
+
+
+def model_like_answer(body: dict[str, Any]) -> str:
+    """A deterministic, model-like answer to avos' prompts (a function of the request content only).
+
+    Recognises the prompts of conf/prompts/ (related semantics, attraction, target
+    identification, planning) and the LLM tests' probe agent, and answers in the loose formats
+    real models use (mixed case, extra words, JSON in prose); anything else gets "ok".
+    """
+    text = last_user_text(body)
+    h = _h(json.dumps(body.get("messages", []), sort_keys=True))
+    low = text.lower()
+    if "separated by periods" in low or "list objects" in low:
+        return ["Building. Car. Road. Tree.", "car. building. parking lot.", "1. building\n2. car\n3. road"][h % 3]
+    if "for each of these objects:" in low:
+        line = text.split("For each of these objects:", 1)[1].splitlines()[0]
+        classes = [c.strip() for c in line.split(",") if c.strip()]
+        scores = {c: round(((_h(c) % 90) + 5) / 100.0, 2) for c in classes}
+        return "Here are the scores: " + json.dumps(scores)
+    if '"identified"' in low and "planning" not in low and "feasible actions" not in low:
+        return '{"identified": false, "confidence": 0.2, "candidate": -1}'
+    if "feasible actions:" in low:
+        feasible = [a.strip() for a in text.split("Feasible actions:", 1)[1].splitlines()[0].split(",") if a.strip()]
+        moves = [a for a in feasible if a.lower() != "stop"]
+        for marker in ("Exploitation advice: ", "there are places you have not checked yet; "):
+            if marker in text:
+                advised = text.split(marker, 1)[1].split(" ")[0:2]
+                cand = " ".join(advised)
+                if cand in moves and h % 4 != 0:
+                    return [cand, f"I will {cand.lower()}.", f"**{cand.upper()}**"][h % 3]
+        if not moves or h % 23 == 0:
+            return "Stop"
+        pick = moves[h % len(moves)]
+        return [pick, f"Action: {pick.lower()}", f"{pick.upper()}."][h % 3]
+    if "only return the name of the action" in low:
+        m = re.search(r"Step (\d+)", text)
+        step = int(m.group(1)) if m else 0
+        seq = ["go forward", "Turn Left.", "I choose: Go Up", "GO FORWARD", "go right", "Turn right"]
+        return "Stop" if step >= 5 else seq[step % len(seq)]
+    return "ok"
 
 
 class OpenAIServer:
@@ -270,10 +315,10 @@ def main() -> None:
     ap.add_argument("--latency", type=float, default=0.0, help="seconds added to every answer")
     ap.add_argument("--fail-share", type=float, default=0.0, help="share of requests that get a fault")
     ap.add_argument("--faults", default="malformed,500,429:1,slow:30,drop", help="fault kinds to cycle through")
-    ap.add_argument("--answer", default="Go Forward", help="the answer to every request")
+    ap.add_argument("--answer", default="", help="the answer to every request (default: model_like_answer)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    srv = OpenAIServer(lambda body: args.answer, args.latency, port=args.port,
+    srv = OpenAIServer((lambda body: args.answer) if args.answer else model_like_answer, args.latency, port=args.port,
                        fault_fn=share_faults(args.fail_share, args.seed, args.faults.split(",")) if args.fail_share else None)
     srv.start()
     print(f"listening on {srv.base_url} (Ctrl-C to stop)", flush=True)
