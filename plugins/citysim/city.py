@@ -43,6 +43,7 @@ CATEGORY_OF: dict[str, Optional[str]] = {
 NOTABLE = ("parking lot", "lawn", "building", "shop", "billboard", "bus station", "garbage station",
            "vending machine", "fire hydrant", "bench", "pavilion", "cabinet", "tree", "car", "police car",
            "truck", "jeep", "railing", "sign", "poster")
+GROUND_Z = -0.03  # height of the open fields around the generated area (an analytic plane)
 NEAR_M = 8.0  # footprint gap below which two objects are "near" each other
 
 SHOP_TYPES = {
@@ -193,8 +194,12 @@ def _rng_for(scene_id: str, seed: int) -> np.random.Generator:
     return np.random.default_rng(int.from_bytes(digest[:8], "little"))
 
 
-class _Gen:
-    """The generator's state: rng, mesh, atlas, objects and the footprints already taken."""
+class CityBuilder:
+    """The generator's state: rng, mesh, atlas, objects and the footprints already taken.
+
+    `generate()` lays out the procedural city; tests and hand-made scenes can instead add
+    objects with `new()` and geometry with `mb` (a `MeshBuilder`), then call `finish()`.
+    """
 
     SIDEWALK_Z = 0.15
 
@@ -204,7 +209,11 @@ class _Gen:
         self.atlas = T.Atlas()
         self.objects: list[CityObject] = []
         self.taken: list[tuple[float, float, float, float]] = []
+        s = spec
+        self.ext = (-s.x_half - s.margin, -s.y_half - s.margin, s.x_half + s.margin, s.y_half + s.margin)
+        self.outskirts = 0
         self.shop_names: list[str] = []
+        self._tex_cache: dict = {}
         r = self.rng
         a = self.atlas
         self.tex = {
@@ -254,6 +263,12 @@ class _Gen:
                 return name, kind
         return name, kind
 
+    def cached(self, key, draw) -> "T.Tex":
+        """An atlas tile shared by every object with the same look (vehicle paint, storefronts)."""
+        if key not in self._tex_cache:
+            self._tex_cache[key] = self.atlas.add(draw())
+        return self._tex_cache[key]
+
     def pick(self, seq):
         return seq[int(self.rng.integers(len(seq)))]
 
@@ -268,8 +283,9 @@ class _Gen:
         ys = self._road_lines(Y0, Y1)
         self.rw_x = {x: (14.0 if r.random() < 0.3 else 10.0) for x in xs}
         self.rw_y = {y: (14.0 if r.random() < 0.3 else 10.0) for y in ys}
-        far = self.new("lawn", name="outskirts", color="green", outskirts=True)
-        self.mb.ground(X0 - 1500, Y0 - 1500, X1 + 1500, Y1 + 1500, -0.03, self.tex["grass"], far, CLS["lawn"], (8.0, 8.0))
+        # the fields around the city are the renderer's analytic plane z = GROUND_Z (no triangles):
+        # one huge quad would overlap every BVH node and slow down every ray
+        self.outskirts = self.new("lawn", name="outskirts", color="green", outskirts=True)
         self._roads(xs, ys)
         bx = [X0] + xs + [X1]
         by = [Y0] + ys + [Y1]
@@ -405,6 +421,8 @@ class _Gen:
             if r.random() < 0.6:
                 self._parking_lot((cx0, cy0, cx1, cy1))
             else:
+                if r.random() < 0.5:
+                    self._garbage_station(cx0 + 3.0, cy0 + 2.0, 90.0)
                 self._lawn_area((cx0, cy0, cx1, cy1), trees=True)
 
     # --- buildings ---------------------------------------------------------------------------
@@ -478,12 +496,12 @@ class _Gen:
             p = front_c + f * 0.15
             mb.box(p[0], p[1], top - 2.2, yaw, sw, 0.3, 1.6, {"front": self.atlas.add(img), "all": self.atlas.solid(T.color(bg))},
                    sid, CLS["sign"], bottom=True)
-        if floors >= 4 and r.random() < 0.2:
-            side = self.pick([1, -1])
-            n = lat * side
-            pc = c + n * (frontage / 2 + 0.2)
+        if floors >= 4 and r.random() < 0.25:
+            # on the street facade above the shops: neighbours hide side walls
+            n = f
+            pc = c + n * (depth / 2 + 0.2) + lat * float(r.uniform(-0.2, 0.2) * frontage)
             title, sub = self.pick(BILLBOARD_TITLES)
-            bw, bh = min(depth * 0.8, 10.0), min(5.0, (height - 6) * 0.6)
+            bw, bh = min(frontage * 0.6, 10.0), min(5.0, (height - 6) * 0.6)
             if bh > 2:
                 img = T.poster_art(r, title, sub, bw, bh, px_per_m=32)
                 oid = self.new("billboard", name=title, color=None, mount="wall", parent=bid,
@@ -515,13 +533,13 @@ class _Gen:
             fg = (250, 250, 250) if bg_name not in ("white", "yellow") else (30, 30, 30)
             if bg_name == "white":
                 fg = tuple(T.color(self.pick(["red", "blue", "green", "black"])))
-            trim = tuple(int(v) for v in (np.asarray(bg) * 0.6 + 40))
-            front = self.atlas.add(T.storefront(r, unit - 0.4, 3.2, trim))
+            front = self.cached(("storefront", bg_name, int(r.integers(3))),
+                                lambda: T.storefront(r, 7.6, 3.2, tuple(int(v) for v in (np.asarray(bg) * 0.6 + 40))))
             sid = self.new("shop", name=name, color=bg_name, shop_type=kind, building=bid, facing=yaw)
             q = p + f * 0.06
             mb.face(q + np.array([0, 0, z0 + 0.2 + 1.6]), f, lat, (unit - 0.4) / 2, 1.6, front, sid, CLS["shop"])
             bw, bh = unit * 0.86, 0.95
-            img = T.signboard(name.upper(), bg, fg, bw, bh)
+            img = T.signboard(name.upper(), bg, fg, bw, bh, px_per_m=44)
             gid = self.new("signboard", name=name, color=bg_name, orientation="flat", mount="wall", shop=sid,
                            building=bid, facing=yaw, text_color=None)
             self.objects[sid - 1].attrs["signboard"] = gid
@@ -579,18 +597,23 @@ class _Gen:
         # a lawn strip with trees on one side ("the lawn parking lot"), the lot on the rest
         if (x1 - x0) > (y1 - y0):
             split = x0 + float(r.uniform(5, 8))
+            if r.random() < 0.8:
+                self._garbage_station((x0 + split) / 2, y1 - 3.0, 0.0)
             self._lawn_area((x0, y0, split, y1), trees=True)
             lot = (split + 1, y0, x1, y1)
         else:
             split = y0 + float(r.uniform(5, 8))
+            if r.random() < 0.8:
+                self._garbage_station(x1 - 3.0, (y0 + split) / 2, 90.0)
             self._lawn_area((x0, y0, x1, split), trees=True)
             lot = (x0, split + 1, x1, y1)
         lid = self._parking_lot(lot, lawn=True)
         lx0, ly0, lx1, ly1 = lot
         for _ in range(int(r.integers(1, 3))):
-            self._cabinet(float(r.uniform(lx0 + 1, lx1 - 1)), ly0 - 0.6 if ly0 > y0 + 1 else ly1 + 0.6, 0.0)
-        if r.random() < 0.8:
-            self._garbage_station(lx1 - 3.0, ly1 - 2.0, 180.0)
+            if ly0 > y0 + 1:  # "the white box beside the lawn parking lot": on the lawn strip's edge
+                self._cabinet(float(r.uniform(lx0 + 1, lx1 - 1)), ly0 - 0.6, 90.0)
+            else:
+                self._cabinet(lx0 - 0.6, float(r.uniform(ly0 + 1, ly1 - 1)), 0.0)
 
     def _parking_lot(self, rect, lawn: bool = False) -> int:
         r, mb, tex = self.rng, self.mb, self.tex
@@ -672,8 +695,8 @@ class _Gen:
             color_name = "white"
             paint = T.COLORS["white"]
             oid = self.new(cls, name="POLICE", color="white and blue", facing=yaw, **attrs)
-            side = atlas.add(T.car_side(r, paint, band=(30, 60, 170), text="POLICE"))
-            roof = atlas.add(T.car_roof(r, paint, text="POLICE"))
+            side = self.cached(("police side",), lambda: T.car_side(r, paint, band=(30, 60, 170), text="POLICE"))
+            roof = self.cached(("police roof",), lambda: T.car_roof(r, paint, text="POLICE"))
             L, Wd = 4.6, 1.85
             self._car_body(oid, C, c, yaw, L, Wd, 0.8, 2.4, 0.62, paint, side, roof)
             for s_, col in ((-1, (220, 30, 30)), (1, (30, 60, 230))):
@@ -687,7 +710,7 @@ class _Gen:
             oid = self.new(cls, color=color_name, cargo_color=box_name, facing=yaw, **attrs)
             paint = T.COLORS[color_name]
             cab = c + f * 2.9
-            mb.box(cab[0], cab[1], z + 0.5, yaw, 2.3, 2.0, 2.3, {"front": atlas.add(T.car_glass(r, paint, length_m=2.3, height_m=2.3)),
+            mb.box(cab[0], cab[1], z + 0.5, yaw, 2.3, 2.0, 2.3, {"front": self.cached(("truck glass", color_name), lambda: T.car_glass(r, paint, length_m=2.3, height_m=2.3)),
                                                                   "all": atlas.solid(paint)}, oid, C)
             cargo = c - f * 1.1
             mb.box(cargo[0], cargo[1], z + 0.6, yaw, 2.4, 5.6, 2.8, atlas.solid(T.COLORS[box_name]), oid, C)
@@ -697,8 +720,9 @@ class _Gen:
             color_name = self.pick(JEEP_COLORS)
             paint = T.COLORS[color_name]
             oid = self.new(cls, color=color_name, facing=yaw, **attrs)
-            side = atlas.add(T.car_side(r, paint, length_m=4.2, height_m=1.0))
-            roof = atlas.add(T.car_roof(r, tuple(int(v * 0.9) for v in paint), length_m=2.6, width_m=1.8))
+            side = self.cached(("jeep side", color_name), lambda: T.car_side(r, paint, length_m=4.2, height_m=1.0))
+            roof = self.cached(("jeep roof", color_name),
+                               lambda: T.car_roof(r, tuple(int(v * 0.9) for v in paint), length_m=2.6, width_m=1.8))
             self._car_body(oid, C, c, yaw, 4.2, 1.95, 1.0, 2.6, 0.85, paint, side, roof, cabin_shift=-0.3, clearance=0.45)
             p = c - f * 2.2
             mb.box(p[0], p[1], z + 0.7, yaw, 0.7, 0.25, 0.7, tex["dark"], oid, C)
@@ -706,8 +730,8 @@ class _Gen:
         color_name = self.pick(CAR_COLORS)
         paint = T.COLORS[color_name]
         oid = self.new(cls, color=color_name, facing=yaw, **attrs)
-        side = atlas.add(T.car_side(r, paint))
-        roof = atlas.add(T.car_roof(r, paint))
+        side = self.cached(("car side", color_name), lambda: T.car_side(r, paint))
+        roof = self.cached(("car roof", color_name), lambda: T.car_roof(r, paint))
         self._car_body(oid, C, c, yaw, 4.4, 1.8, 0.75, 2.3, 0.6, paint, side, roof)
         return oid
 
@@ -719,10 +743,11 @@ class _Gen:
         solid = atlas.solid(paint)
         hood = atlas.solid(tuple(int(v * 0.95) for v in paint))
         mb.box(c[0], c[1], c[2] + clearance, yaw, Wd, L, body_h,
-               {"left": side, "right": side, "top": hood, "front": atlas.solid((210, 210, 200)), "all": solid}, oid, C)
+               {"left": side, "right": side, "top": hood, "front": atlas.solid(tuple(int(v * 0.8) for v in paint)),
+                "all": solid}, oid, C)
         p = c + f * cabin_shift
-        glass = atlas.add(T.car_glass(r, paint, length_m=cab_l, height_m=cab_h))
-        front_glass = atlas.add(T.car_glass(r, paint, length_m=Wd, height_m=cab_h))
+        glass = self.cached(("glass", paint, cab_l, cab_h), lambda: T.car_glass(r, paint, length_m=cab_l, height_m=cab_h))
+        front_glass = self.cached(("glass", paint, Wd, cab_h), lambda: T.car_glass(r, paint, length_m=Wd, height_m=cab_h))
         mb.box(p[0], p[1], c[2] + clearance + body_h, yaw, Wd * 0.9, cab_l, cab_h,
                {"left": glass, "right": glass, "front": front_glass, "back": front_glass, "top": roof}, oid, C)
         self._wheels(oid, C, c, f, lat, (L * 0.32, -L * 0.32), Wd / 2)
@@ -765,12 +790,12 @@ class _Gen:
         z = self.SIDEWALK_Z + 0.02
         lid = self.new("lawn", color="green")
         mb.ground(x0, y0, x1, y1, z, self.tex["grass"], lid, CLS["lawn"], (4.0, 4.0))
-        self.take(x0, y0, x1, y1)
         if trees:
             area = (x1 - x0) * (y1 - y0)
             for _ in range(int(area / 60)):
                 tx, ty = float(r.uniform(x0 + 1.5, x1 - 1.5)), float(r.uniform(y0 + 1.5, y1 - 1.5))
-                self._tree(tx, ty, z)
+                if self.try_take(tx, ty, 1.0, 1.0):
+                    self._tree(tx, ty, z)
         return lid
 
     def _park_block(self, inner) -> None:
@@ -861,19 +886,24 @@ class _Gen:
         bins = [palette[int(i)] for i in r.permutation(4)[:n]]
         roof_name = self.pick(["white", "grey", "green", "blue"])
         gid = self.new("garbage station", color=roof_name, bins=[b[0] for b in bins], facing=yaw)
-        front = self.atlas.add(T.bins_front(r, [b[1] for b in bins]))
         wall = self.atlas.solid((190, 190, 186))
-        mb.box(x, y, z, yaw, 3.8, 1.8, 1.25, {"front": front, "top": self.atlas.solid((60, 60, 60)), "all": wall}, gid,
-               CLS["garbage station"])
         f = np.array([math.cos(math.radians(yaw)), math.sin(math.radians(yaw)), 0.0])
-        back = np.array([x, y, 0]) - f * 0.95
-        mb.box(back[0], back[1], z, yaw, 4.0, 0.12, 2.3, wall, gid, CLS["garbage station"])
-        mb.box(x, y, z + 2.3, yaw, 4.2, 2.4, 0.15, self.atlas.solid(T.COLORS[roof_name]), gid, CLS["garbage station"],
-               bottom=True)
         lat = np.array([-f[1], f[0], 0.0])
+        c = np.array([x, y, 0.0])
+        # a row of coloured bins under a canopy over the back half: lids stay visible from the air
+        bw = 3.6 / n
+        for k, (_, col) in enumerate(bins):
+            p = c + lat * (-1.8 + bw * (k + 0.5)) + f * 0.1
+            mb.box(p[0], p[1], z, yaw, bw * 0.85, 1.1, 1.15, {"top": self.atlas.solid(tuple(int(v * 0.8) for v in col)),
+                                                             "all": self.atlas.solid(col)}, gid, CLS["garbage station"])
+        back = c - f * 0.95
+        mb.box(back[0], back[1], z, yaw, 4.0, 0.12, 2.3, wall, gid, CLS["garbage station"])
         for s_ in (-1, 1):
-            p = np.array([x, y, 0]) + lat * s_ * 2.0 + f * 1.0
-            mb.prism(p[0], p[1], z, z + 2.3, 0.06, self.tex["metal"], gid, CLS["garbage station"], sides=4)
+            p = c + lat * s_ * 2.0 - f * 0.3
+            mb.box(p[0], p[1], z, yaw, 0.1, 1.4, 2.3, wall, gid, CLS["garbage station"])
+        roof = c - f * 0.5
+        mb.box(roof[0], roof[1], z + 2.3, yaw, 4.2, 1.2, 0.12, self.atlas.solid(T.COLORS[roof_name]), gid,
+               CLS["garbage station"], bottom=True)
         return gid
 
     def _cabinet(self, x: float, y: float, yaw: float) -> Optional[int]:
@@ -882,7 +912,7 @@ class _Gen:
         cname = self.pick(["white", "grey", "green", "silver"])
         col = T.COLORS[cname]
         oid = self.new("cabinet", color=cname, facing=yaw)
-        front = self.atlas.add(T.cabinet_front(self.rng, col))
+        front = self.cached(("cabinet", cname), lambda: T.cabinet_front(self.rng, col))
         self.mb.box(x, y, self.SIDEWALK_Z, yaw, 1.2, 0.6, 1.4, {"front": front, "back": front, "all": self.atlas.solid(col)},
                     oid, CLS["cabinet"])
         return oid
@@ -893,7 +923,7 @@ class _Gen:
         cname = self.pick(["red", "blue", "white", "green"])
         col = T.COLORS[cname]
         oid = self.new("vending machine", color=cname, facing=yaw)
-        front = self.atlas.add(T.vending_front(self.rng, col))
+        front = self.cached(("vending", cname, int(self.rng.integers(2))), lambda: T.vending_front(self.rng, col))
         self.mb.box(x, y, self.SIDEWALK_Z, yaw, 1.0, 0.8, 1.9, {"front": front, "all": self.atlas.solid(col)},
                     oid, CLS["vending machine"])
         return oid
@@ -1104,6 +1134,10 @@ class _Gen:
         np.minimum.at(lo, inst_v, pts)
         np.maximum.at(hi, inst_v, pts)
         s = self.spec
+        X0, Y0, X1, Y1 = self.ext
+        if self.outskirts:
+            lo[self.outskirts] = (X0 - 1000, Y0 - 1000, GROUND_Z)
+            hi[self.outskirts] = (X1 + 1000, Y1 + 1000, GROUND_Z)
         for o in self.objects:
             o.aabb_min, o.aabb_max = lo[o.id], hi[o.id]
             o.center = (lo[o.id] + hi[o.id]) / 2.0
@@ -1112,7 +1146,10 @@ class _Gen:
             if "facing" in o.attrs and o.attrs["facing"] is not None:
                 o.attrs["facing"] = float(((o.attrs["facing"] + 180.0) % 360.0) - 180.0)
         self._near()
-        return City(s, 0, self.objects, V, F, A, I, self.atlas.finish())
+        city = City(s, 0, self.objects, V, F, A, I, self.atlas.finish())
+        city.outskirts_id = self.outskirts or -1
+        city.extent = self.ext
+        return city
 
     def _near(self) -> None:
         objs = [o for o in self.objects if o.cls in NOTABLE]
@@ -1120,7 +1157,7 @@ class _Gen:
         hi = np.array([o.aabb_max[:2] for o in objs])
         ids = np.array([o.id for o in objs])
         for o in self.objects:
-            if not o.attrs.get("in_bounds") or o.cls in ("road", "sidewalk"):
+            if not o.attrs.get("in_bounds") or o.cls in ("road", "sidewalk") or o.id == self.outskirts:
                 continue
             gap = np.linalg.norm(np.maximum(0, np.maximum(lo - o.aabb_max[:2], o.aabb_min[:2] - hi)), axis=1)
             sel = np.nonzero((gap < NEAR_M) & (ids != o.id))[0]
@@ -1141,7 +1178,7 @@ def build_city(scene_id: str, seed: int) -> City:
         if key in _CACHE:
             _CACHE.move_to_end(key)
             return _CACHE[key]
-    gen = _Gen(scene_spec(key[0]), key[1])
+    gen = CityBuilder(scene_spec(key[0]), key[1])
     gen.generate()
     city = gen.finish()
     city.seed = key[1]

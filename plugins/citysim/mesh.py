@@ -12,6 +12,7 @@ from plugins.citysim.textures import Tex
 
 Z = np.array([0.0, 0.0, 1.0])
 EPS = 0.02  # texture pixels kept away from a non-repeating tile's edge
+MAX_EDGE = 12.0  # metres: longer quads are split (see `quad`)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -33,29 +34,42 @@ class MeshBuilder:
     def quad(self, p0, u, v, tex: Tex, inst: int, cls: int, rep=(1.0, 1.0)) -> None:
         """A rectangle p0, p0+u, p0+u+v, p0+v seen from its front: u points right, v down.
 
-        `rep` repeats the tile (facades, paving); (1, 1) stretches it once over the quad.
+        `rep` repeats the tile (facades, paving); (1, 1) stretches it once over the quad. Quads
+        longer than `MAX_EDGE` are split into a grid: long thin triangles spanning a whole street
+        make Embree's BVH boxes overlap everything and slow every ray down.
         """
         p0, u, v = (np.asarray(a, float) for a in (p0, u, v))
-        pts = np.stack([p0, p0 + u, p0 + u + v, p0 + v])
-        su, sv = rep[0] * tex.w, rep[1] * tex.h
-        st = np.array([[EPS, EPS], [su - EPS, EPS], [su - EPS, sv - EPS], [EPS, sv - EPS]])
         normal = np.cross(v, u)
         nn = np.linalg.norm(normal)
         if nn < 1e-12:
             return
         normal = normal / nn
+        nu = max(1, int(np.ceil(np.linalg.norm(u) / MAX_EDGE)))
+        nv = max(1, int(np.ceil(np.linalg.norm(v) / MAX_EDGE)))
+        su, sv = rep[0] * tex.w, rep[1] * tex.h
+        gu = np.linspace(0.0, 1.0, nu + 1)
+        gv = np.linspace(0.0, 1.0, nv + 1)
+        P = p0[None, None, :] + gv[:, None, None] * v[None, None, :] + gu[None, :, None] * u[None, None, :]
+        S = np.clip(gu * su, EPS, su - EPS)
+        Tt = np.clip(gv * sv, EPS, sv - EPS)
+        ii, jj = np.meshgrid(np.arange(nv), np.arange(nu), indexing="ij")
+        ii, jj = ii.ravel(), jj.ravel()
+        k = len(ii)
+        corners = np.stack([P[ii, jj], P[ii, jj + 1], P[ii + 1, jj + 1], P[ii + 1, jj]], axis=1)  # k,4,3
+        st = np.stack([np.stack([S[jj], Tt[ii]], 1), np.stack([S[jj + 1], Tt[ii]], 1),
+                       np.stack([S[jj + 1], Tt[ii + 1]], 1), np.stack([S[jj], Tt[ii + 1]], 1)], axis=1)  # k,4,2
         base = self.n
-        self.verts.append(pts)
-        self.n += 4
-        tri = np.array([[0, 1, 2], [0, 2, 3]])
-        self.tris.append(tri + base)
-        rows = []
-        for a, b, c in tri:
-            rows.append([st[a, 0], st[b, 0] - st[a, 0], st[c, 0] - st[a, 0],
-                         st[a, 1], st[b, 1] - st[a, 1], st[c, 1] - st[a, 1],
-                         tex.x, tex.y, tex.w, tex.h, *normal])
-        self.attr.append(np.array(rows))
-        self.ids.append(np.array([[inst, cls], [inst, cls]]))
+        self.verts.append(corners.reshape(-1, 3))
+        self.n += 4 * k
+        offs = (np.arange(k) * 4)[:, None, None] + np.array([[0, 1, 2], [0, 2, 3]])[None]
+        self.tris.append((offs + base).reshape(-1, 3))
+        a, b, c = st[:, [0, 0]], st[:, [1, 2]], st[:, [2, 3]]  # per quad, two triangles
+        rows = np.concatenate([a[..., 0:1], b[..., 0:1] - a[..., 0:1], c[..., 0:1] - a[..., 0:1],
+                               a[..., 1:2], b[..., 1:2] - a[..., 1:2], c[..., 1:2] - a[..., 1:2]], axis=2)
+        rows = rows.reshape(-1, 6)
+        extra = np.tile(np.array([tex.x, tex.y, tex.w, tex.h, *normal]), (len(rows), 1))
+        self.attr.append(np.concatenate([rows, extra], axis=1))
+        self.ids.append(np.tile(np.array([[inst, cls]]), (len(rows), 1)))
 
     def face(self, center, normal, right, half_w: float, half_h: float, tex: Tex, inst: int, cls: int,
              rep=(1.0, 1.0)) -> None:
@@ -128,9 +142,9 @@ class MeshBuilder:
                 self._tri(np.array([cx, cy, z]), p2, p1, tex, inst, cls)
 
     def blob(self, cx: float, cy: float, z0: float, z1: float, r: float, tex: Tex, inst: int, cls: int,
-             sides: int = 7, rng: np.random.Generator | None = None) -> None:
+             sides: int = 6, rng: np.random.Generator | None = None) -> None:
         """A rounded crown: rings of a lathe profile, slightly jittered."""
-        prof = np.array([[0.0, 0.25], [0.2, 0.85], [0.5, 1.0], [0.8, 0.75], [1.0, 0.15]])
+        prof = np.array([[0.0, 0.3], [0.3, 0.95], [0.7, 0.85], [1.0, 0.2]])
         a = np.linspace(0, 2 * np.pi, sides + 1) + (rng.uniform(0, 1) if rng is not None else 0.0)
         rings = []
         for t, s in prof:
@@ -142,7 +156,7 @@ class MeshBuilder:
             for i in range(sides):
                 mid = (a[i] + a[i + 1]) / 2
                 self._poly4([hi[i], hi[i + 1], lo[i + 1], lo[i]], tex, inst, cls,
-                            outward=np.array([np.cos(mid), np.sin(mid), 0.3 * (k - 1.5)]))
+                            outward=np.array([np.cos(mid), np.sin(mid), 0.4 * (k - 1.0)]))
         top = rings[-1]
         for i in range(sides):
             self._tri(np.array([cx, cy, z1 + 0.1 * (z1 - z0)]), top[i], top[i + 1], tex, inst, cls)

@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 
 from avos_core.types import Intrinsics, Pose
-from plugins.citysim.city import City
+from plugins.citysim.city import CLS, GROUND_Z, City
 
 MAX_DEPTH = 100.0
 SUN = np.array([math.cos(math.radians(50)) * math.cos(math.radians(-60)),
@@ -23,33 +23,44 @@ AMBIENT, DIFFUSE = 0.5, 0.6
 SKY_TOP = np.array([96, 150, 215], np.float32)
 SKY_HORIZON = np.array([196, 214, 230], np.float32)
 HAZE_M = 900.0  # distance at which surfaces are 1/e toward the horizon colour
+HORIZON16 = SKY_HORIZON.astype(np.uint16)
+GROUND_RGB = (84, 138, 62)  # the fields around the generated area
 
 
 class _Tables:
-    """Per-triangle arrays of a city, shared by every renderer of that city."""
+    """Per-triangle arrays of a city, shared by every renderer of that city.
+
+    Row `n` (one past the last triangle) stands for "no triangle hit": Open3D reports misses as
+    primitive id 2**32 - 1, and `np.minimum(prim, n)` maps them there with one operation.
+    """
 
     def __init__(self, city: City):
         A = city.tri_attr
         n = len(A)
-        shade = np.clip(AMBIENT + DIFFUSE * np.maximum(0.0, A[:, 10:13] @ SUN), 0.0, 1.15)
-        # row n is the "no hit" row: sky ids and a zero texture map
+        W = city.atlas.shape[1]
+        self.n, self.atlas_w = n, W
         tex = np.zeros((n + 1, 8), np.float32)
         tex[:n, 0:6] = A[:, 0:6]
-        tex[:n, 6] = A[:, 8]  # tile width
-        tex[:n, 7] = A[:, 9]  # tile height
+        tex[:n, 6:8] = np.maximum(A[:, 8:10], 1.0)
+        tex[n, 6:8] = 1.0
         self.tex = tex
-        self.origin = np.zeros((n + 1,), np.int64)  # flat atlas index of the tile's top-left pixel
-        W = city.atlas.shape[1]
-        self.origin[:n] = A[:, 7].astype(np.int64) * W + A[:, 6].astype(np.int64)
-        self.shade = np.zeros(n + 1, np.float32)
-        self.shade[:n] = shade
+        self.origin = np.zeros(n + 1, np.int32)  # flat atlas index of the tile's top-left pixel
+        self.origin[:n] = A[:, 7].astype(np.int32) * W + A[:, 6].astype(np.int32)
+        shade = np.clip(AMBIENT + DIFFUSE * np.maximum(0.0, A[:, 10:13] @ SUN), 0.0, 1.15)
+        self.shade = np.zeros(n + 1, np.uint16)  # fixed point, 256 = 1.0
+        self.shade[:n] = np.round(shade * 256).astype(np.uint16)
         self.inst = np.full(n + 1, -1, np.int32)
         self.inst[:n] = city.tri_ids[:, 0]
         self.cls = np.full(n + 1, -1, np.int32)
         self.cls[:n] = city.tri_ids[:, 1]
         self.atlas_flat = city.atlas.reshape(-1, 3)
-        self.atlas_w = W
-        self.n = n
+        self.ground_id = int(getattr(city, "outskirts_id", -1))
+        self.ground_cls = CLS["lawn"]
+        g = np.array(GROUND_RGB, np.float32) * float(np.clip(AMBIENT + DIFFUSE * SUN[2], 0, 1.15))
+        self.ground_rgb = g
+        # haze weight by distance bucket (0.5 m), fixed point 0..256
+        d = np.arange(0, 4000, 0.5, dtype=np.float32)
+        self.haze = np.round((1.0 - np.exp(-d / HAZE_M)) * 256).astype(np.uint16)
 
 
 _TABLES: dict[int, _Tables] = {}
@@ -89,46 +100,62 @@ class Renderer:
         return self.city.raycasting_scene.cast_rays(o3d.core.Tensor.from_numpy(self._rays), nthreads=self.nthreads)
 
     def _hits(self, pose: Pose):
+        """Cast the frame: raw answer, planar depth t (inf = nothing), triangle row, ground-plane pixels."""
         ans = self._cast(pose)
         t = ans["t_hit"].numpy()
-        prim = ans["primitive_ids"].numpy()
-        hit = np.isfinite(t)
-        prim = np.where(hit, prim, self.t.n).astype(np.int64)
-        return ans, t, prim, hit
+        prim = np.minimum(ans["primitive_ids"].numpy(), self.t.n)
+        miss = np.flatnonzero(prim == self.t.n)
+        dz = self._rays[miss, 5]
+        down = (dz < -1e-6) & (self.t.ground_id >= 0)
+        ground = miss[down]
+        if len(ground):
+            t = t.copy() if not t.flags.writeable else t
+            t[ground] = (GROUND_Z - self._rays[ground, 2]) / dz[down]
+        return ans, t, prim, ground
 
     def render(self, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(rgb HxWx3 uint8, planar depth HxW float32 clipped at 100 m, instance HxW int32, semantic HxW int32)."""
         i, tb = self.intr, self.t
-        ans, t, prim, hit = self._hits(pose)
+        ans, t, prim, ground = self._hits(pose)
         uv = ans["primitive_uvs"].numpy()
-        b1, b2 = uv[:, 0], uv[:, 1]
         m = tb.tex[prim]
+        b1, b2 = uv[:, 0], uv[:, 1]
         s = m[:, 0] + b1 * m[:, 1] + b2 * m[:, 2]
         q = m[:, 3] + b1 * m[:, 4] + b2 * m[:, 5]
-        w = np.maximum(m[:, 6], 1.0)
-        h = np.maximum(m[:, 7], 1.0)
-        px = (s - np.floor(s / w) * w).astype(np.int64)
-        py = (q - np.floor(q / h) * h).astype(np.int64)
-        idx = tb.origin[prim] + py * tb.atlas_w + px
-        col = tb.atlas_flat[idx].astype(np.float32) * tb.shade[prim][:, None]
-        dz = self._rays[:, 5] / self.ray_norm
-        sky_t = np.clip(dz, 0.0, 1.0)[:, None] ** 0.6
-        sky = SKY_HORIZON * (1.0 - sky_t) + SKY_TOP * sky_t
+        idx = tb.origin[prim] + np.fmod(q, m[:, 7]).astype(np.int32) * tb.atlas_w + np.fmod(s, m[:, 6]).astype(np.int32)
+        col = tb.atlas_flat[idx].astype(np.uint16)
+        col *= tb.shade[prim][:, None]
+        col >>= 8
+        miss = np.flatnonzero(prim == tb.n)
+        if len(ground):
+            col[ground] = tb.ground_rgb.astype(np.uint16)
         if self.haze:
-            dist = np.where(hit, t * self.ray_norm, 0.0)
-            f = (1.0 - np.exp(-dist / HAZE_M))[:, None]
-            col = col * (1.0 - f) + SKY_HORIZON * f
-        col = np.where(hit[:, None], col, sky)
-        rgb = np.clip(col, 0, 255).astype(np.uint8).reshape(i.height, i.width, 3)
-        depth = np.minimum(np.where(hit, t, MAX_DEPTH), MAX_DEPTH).astype(np.float32).reshape(i.height, i.width)
-        inst = tb.inst[prim].reshape(i.height, i.width)
-        sem = tb.cls[prim].reshape(i.height, i.width)
-        return rgb, depth, inst, sem
+            dist = t * self.ray_norm
+            np.minimum(dist, 3999.0, out=dist, where=np.isfinite(dist))
+            dist[~np.isfinite(dist)] = 0.0
+            f = tb.haze[(dist * 2.0).astype(np.int32)][:, None]
+            col = (col * (256 - f) + HORIZON16 * f) >> 8
+        np.minimum(col, 255, out=col)
+        rgb = col.astype(np.uint8)
+        sky = np.setdiff1d(miss, ground, assume_unique=True)
+        if len(sky):
+            dz = np.clip(self._rays[sky, 5] / self.ray_norm[sky], 0.0, 1.0)[:, None] ** 0.6
+            rgb[sky] = (SKY_HORIZON * (1.0 - dz) + SKY_TOP * dz).astype(np.uint8)
+        depth = np.minimum(t, MAX_DEPTH).astype(np.float32)
+        inst = tb.inst[prim]
+        sem = tb.cls[prim]
+        if len(ground):
+            inst[ground] = tb.ground_id
+            sem[ground] = tb.ground_cls
+        H, W = i.height, i.width
+        return rgb.reshape(H, W, 3), depth.reshape(H, W), inst.reshape(H, W), sem.reshape(H, W)
 
     def instance(self, pose: Pose) -> np.ndarray:
         """The instance image alone (what the oracle needs)."""
-        _, _, prim, _ = self._hits(pose)
-        return self.t.inst[prim].reshape(self.intr.height, self.intr.width)
+        _, _, prim, ground = self._hits(pose)
+        inst = self.t.inst[prim]
+        inst[ground] = self.t.ground_id
+        return inst.reshape(self.intr.height, self.intr.width)
 
     def count_visible(self, pose: Pose, object_id: int) -> int:
         """Pixels of `object_id` that are the first hit of their ray (i.e. seen, unoccluded)."""

@@ -13,7 +13,7 @@ from avos_core.motion import predict
 from avos_core.types import Action, Intrinsics, Observation, Pose, Segmentation, StepOutcome, Task
 from plugins.citysim.city import VOCABULARY, City, build_city
 from plugins.citysim.render import MAX_DEPTH, Renderer
-from plugins.citysim.scenes import SCENES
+from plugins.citysim.scenes import SCENES, scene_info
 
 
 @dataclass
@@ -57,7 +57,7 @@ class CitySim(Simulator):
         self.task: Optional[Task] = None
         self.pose: Optional[Pose] = None
         self.target_id: Optional[int] = None
-        self._last_instance: Optional[np.ndarray] = None
+        self._last: Optional[tuple[Pose, np.ndarray]] = None  # the instance image of the last observation
 
     def check_task(self, task: Task) -> Optional[str]:
         if task_seed(task, self.cfg.seed) is None:
@@ -76,6 +76,10 @@ class CitySim(Simulator):
             self.city = city
             self.renderer = Renderer(city, self.intr, nthreads=self.cfg.threads)
         self.task = task
+        sc = task.scene
+        finite = np.all(np.isfinite([sc.x_min, sc.x_max, sc.y_min, sc.y_max, sc.z_min, sc.z_max]))
+        # a task file without scene records still flies in the scene's documented bounds
+        self.scene = sc if finite else scene_info(str(sc.scene_id))
         tid = task.extras.get("target_id")
         if tid is not None:
             self.target_id = city.object(int(tid)).id
@@ -88,12 +92,12 @@ class CitySim(Simulator):
     def observe(self) -> Observation:
         assert self.renderer is not None and self.pose is not None, "call reset() first"
         rgb, depth, inst, sem = self.renderer.render(self.pose)
-        self._last_instance = inst
+        self._last = (self.pose, inst)
         return Observation(rgb, depth, self.pose, self.intr, Segmentation(inst, sem, VOCABULARY), max_depth=MAX_DEPTH)
 
     def step(self, action: Action) -> StepOutcome:
         assert self.task is not None and self.pose is not None and self.city is not None, "call reset() first"
-        scene = self.task.scene
+        scene = self.scene
         new = predict(self.pose, action, scene)
         refused = None
         if action is not Action.STOP and not np.allclose(new.position, self.pose.position):
@@ -109,8 +113,9 @@ class CitySim(Simulator):
     def target_visible(self) -> bool:
         """At least `min_target_pixels` pixels of the target are the first hit of their ray."""
         assert self.renderer is not None and self.pose is not None
-        inst = self._last_instance
-        if inst is None:
+        if self._last is not None and self._last[0] == self.pose:
+            inst = self._last[1]
+        else:
             inst = self.renderer.instance(self.pose)
         return int(np.count_nonzero(inst == self.target_id)) >= self.cfg.min_target_pixels
 

@@ -35,7 +35,7 @@ class Tex:
 class Atlas:
     """Shelf-packed texture atlas; `finish()` crops it to the rows in use."""
 
-    def __init__(self, width: int = 2048, max_height: int = 8192):
+    def __init__(self, width: int = 4096, max_height: int = 8192):
         self.width = width
         self.image = np.zeros((max_height, width, 3), np.uint8)
         self.shelf_y, self.shelf_h, self.cursor = 0, 0, 0
