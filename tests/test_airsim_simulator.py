@@ -13,6 +13,7 @@ from avos_core.config import validate
 from avos_core.errors import AvosError
 from avos_core.tasks import load_task_file
 from avos_core.types import Action, normalize_yaw
+from plugins.airsim import protocol as P
 
 ROOT_CONF = "conf/simulator/airsim.yaml"
 
@@ -101,8 +102,9 @@ def test_palette_oracle_counts_only_the_target_colour(server, tasks, tmp_path):
     sim.step(Action.GO_FORWARD)
     sim.step(Action.GO_FORWARD)
     assert sim.target_visible()
-    sim.cfg.target_segmentation_id = 254  # a colour no mesh has
-    sim.target_color = tuple(int(c) for c in np.loadtxt(pal, dtype=str, delimiter="\t")[254, 1].strip("[]").split(","))
+    req = [p for m, p in server.calls if m == "simGetImages"][-1][0]
+    assert req == [{"camera_name": "0", "image_type": 5, "pixels_as_float": False, "compress": True}]
+    sim.target_color = P.load_palette(pal)[254]  # the colour of an id no mesh has
     assert not sim.target_visible()
     sim.close()
 

@@ -63,7 +63,7 @@ class AirSimConfig:
     external_camera: bool = False  # the cameras are settings.json ExternalCameras
     api: str = "auto"  # auto / current (camera calls carry `external`: AirSim 1.8, Colosseum) / legacy
     rgb_compress: bool = True  # ask for PNG-compressed Scene images (false: raw pixels)
-    raw_bgr: bool = True  # raw (uncompressed) images arrive as BGR
+    raw_bgr: bool = True  # raw (uncompressed) Scene images arrive as BGR
     max_depth: float = 100.0  # depth is clipped here (metres), as in the released code
     flip_yz: bool = False  # UE5 inversion: the build's API frame has y and z negated relative to the task files
     scene_frame: str = "auto"  # frame of the tasks' scene records: auto / enu / airsim_ned / airsim_ned_flipped
@@ -523,8 +523,9 @@ class AirSimSimulator(Simulator):
         return self._visible_by_depth(self.last_obs, np.asarray(self.task.target_position, float))
 
     def _visible_by_segmentation(self) -> bool:
+        # PNG is lossless and fixes the channel order, which raw segmentation pixels leave open
         _, _, cam = self._cameras()
-        resps = self._camera_call("simGetImages", [P.image_request(cam, P.SEGMENTATION, False, False)], self.cfg.vehicle_name)
+        resps = self._camera_call("simGetImages", [P.image_request(cam, P.SEGMENTATION, False, True)], self.cfg.vehicle_name)
         if not isinstance(resps, list) or len(resps) != 1:
             raise AirSimError(f"airsim: simGetImages answered {P._short(resps)} for 1 request")
         seg = P.decode_color(resps[0], f"Segmentation (camera {cam!r})", self.cfg.raw_bgr)
