@@ -132,6 +132,8 @@ def test_yaw_units_auto_reads_the_radian_copy(server, tasks):
     name = tasks[2].source.rsplit("/", 1)[-1]
     sim_deg = make_sim(server.port, yaw_units_by_file={name: "degrees"})
     assert sim_deg.prepare_task(tasks[2]).start_pose.yaw == tasks[2].start_pose.yaw
+    sim_stem = make_sim(server.port, yaw_units="radians", yaw_units_by_file={"tasks": "degrees"})
+    assert sim_stem.prepare_task(tasks[2]).start_pose.yaw == tasks[2].start_pose.yaw
     sim_rad = make_sim(server.port, yaw_units="radians")
     assert sim_rad.prepare_task(tasks[1]).start_pose.yaw == pytest.approx(normalize_yaw(90 - math.degrees(90)))
     with pytest.raises(AvosError, match="yaw_units_by_file.x.json='grads'; valid: auto, degrees, radians"):

@@ -69,7 +69,7 @@ class AirSimConfig:
     scene_frame: str = "auto"  # frame of the tasks' scene records: auto / enu / airsim_ned / airsim_ned_flipped
     scenes: dict[str, Any] = field(default_factory=dict)  # scene id -> record (x_min..z_max, step_x, step_z, frame, ...)
     yaw_units: str = "auto"  # start yaws: auto (the loader's radian_yaw finding) / degrees / radians
-    yaw_units_by_file: dict[str, str] = field(default_factory=dict)  # task file name -> yaw units, over `yaw_units`
+    yaw_units_by_file: dict[str, str] = field(default_factory=dict)  # task file name or stem -> yaw units, over `yaw_units`
     collisions: str = "ignore"  # ignore: teleport through obstacles (released code) / refuse the colliding move
     collision_wait_s: float = 1.0  # refuse: how long to wait for the teleport to land or collide
     pause_physics: bool = False  # simPause(true) once connected, so physics does not move the UAV
@@ -245,8 +245,14 @@ class AirSimSimulator(Simulator):
                       f"{tried}; fix the record or simulator.scene_frame")
 
     def yaw_units_for(self, task: Task) -> str:
-        name = Path(task.source).name if task.source else ""
-        return self.cfg.yaw_units_by_file.get(name) or self.cfg.yaw_units_by_file.get(task.source) or self.cfg.yaw_units
+        """`yaw_units_by_file` by the task file's name, its stem (no dot: easy on the command line) or path."""
+        by = self.cfg.yaw_units_by_file
+        if task.source:
+            src = Path(task.source)
+            for key in (src.name, src.stem, task.source):
+                if key in by:
+                    return by[key]
+        return self.cfg.yaw_units
 
     def resolve_start(self, task: Task) -> Pose:
         """The start pose with the start yaw read in the units the task file uses."""
