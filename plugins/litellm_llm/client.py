@@ -8,6 +8,7 @@ retry is counted and Retry-After is honoured.
 from __future__ import annotations
 
 import email.utils
+import logging
 import os
 import random
 import re
@@ -46,6 +47,9 @@ def _litellm() -> Any:
             import litellm
 
             litellm.suppress_debug_info = True
+            # litellm logs every call at INFO; under Hydra's root INFO logger that floods the console and run log
+            for name in ("LiteLLM", "LiteLLM Router", "LiteLLM Proxy", "httpx"):
+                logging.getLogger(name).setLevel(logging.WARNING)
             litellm.telemetry = False
             litellm.drop_params = True  # a provider that lacks e.g. temperature gets the request without it
             _litellm_mod = litellm
