@@ -275,3 +275,53 @@ def test_bad_options_fail_on_one_line(server):
         make_sim(server.port, target_objects_file="/nonexistent.json")
     with pytest.raises(AvosError, match="invalid config simulator.nosuch"):
         make_sim(server.port, nosuch=1)
+
+
+def _fly(sim, task):
+    sim.reset(sim.prepare_task(task))
+    seen = []
+    for a in (Action.GO_FORWARD, Action.GO_FORWARD, Action.TURN_RIGHT, Action.TURN_LEFT, Action.GO_UP, Action.GO_DOWN):
+        out = sim.step(a)
+        seen.append((out.moved, out.observation.pose, sim.target_visible()))
+    return seen
+
+
+def test_flip_yz_against_a_flipped_build_flies_the_same_episode(tasks):
+    """A build whose API frame negates y and z, driven with flip_yz=true, gives the plain build's episode."""
+    with FakeAirSim(world=task_world) as plain, FakeAirSim(world=task_world, flip_yz=True) as flipped:
+        ref = _fly(make_sim(plain.port, target_objects_file=_objects(tasks)), tasks[0])
+        got = _fly(make_sim(flipped.port, target_objects_file=_objects(tasks), flip_yz=True), tasks[0])
+        assert [v for _, _, v in ref] == [v for _, _, v in got] and any(v for _, _, v in ref)
+        for (m1, p1, _), (m2, p2, _) in zip(ref, got):
+            assert m1 == m2 and p1.position == pytest.approx(p2.position) and p1.yaw == pytest.approx(p2.yaw)
+            assert p1.pitch == pytest.approx(p2.pitch, abs=1e-6)
+        assert flipped.world.position == pytest.approx(plain.world.position)
+        sent = [p for m, p in flipped.calls if m == "simSetVehiclePose"][0][0]["position"]
+        assert sent == {"x_val": 0.0, "y_val": 20.0, "z_val": 5.0}  # y and z negated on the wire
+    with FakeAirSim(world=task_world, flip_yz=True) as flipped:
+        wrong = _fly(make_sim(flipped.port, target_objects_file=_objects(tasks)), tasks[0])
+        assert not any(v for _, _, v in wrong)  # without the option the UAV flies underground, off the target
+
+
+def test_pause_physics_and_external_cameras_are_sent(server, tasks):
+    sim = make_sim(server.port, pause_physics=True, external_camera=True, camera="0")
+    sim.reset(sim.prepare_task(tasks[0]))
+    assert ("simPause", [True]) in server.calls and server.world.paused
+    assert [p for m, p in server.calls if m == "simGetImages"][-1][1:] == ["", True]
+    assert [p for m, p in server.calls if m == "simGetCameraInfo"][-1] == ["0", "", True]
+    sim.close()
+
+
+def test_camera_pitch_comes_from_the_image_and_a_sideways_camera_is_refused(tasks):
+    with FakeAirSim(world=task_world, camera_pitch={"0": -30.0}) as srv:
+        sim = make_sim(srv.port)
+        obs = sim.reset(sim.prepare_task(tasks[0]))
+        assert obs.pose.pitch == pytest.approx(-30.0) and sim.vehicle.pitch == 0.0
+        sim.step(Action.GO_FORWARD)
+        assert sim.vehicle.pitch == 0.0  # the mount pitch does not leak into the commanded pose
+        sim.close()
+    with FakeAirSim(world=task_world, camera_yaw={"1": -45.0}, camera_pitch={"1": 0.0}) as srv:
+        sim = make_sim(srv.port, camera="1")
+        with pytest.raises(AvosError, match="camera '1' faces 45 degrees off the UAV's heading.*Yaw 0 in settings.json"):
+            sim.reset(sim.prepare_task(tasks[0]))
+        sim.close()

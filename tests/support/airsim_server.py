@@ -176,9 +176,12 @@ class FakeAirSim:
     """The server. `api="current"` takes AirSim 1.8 / Colosseum signatures, `"legacy"` the older ones."""
 
     def __init__(self, port: int = 0, api: str = "current", width: int = 64, height: int = 48, fov: float = 90.0,
-                 camera_pitch: dict[str, float] | None = None, world: Callable[[], World] = World):
+                 camera_pitch: dict[str, float] | None = None, world: Callable[[], World] = World,
+                 flip_yz: bool = False, camera_yaw: dict[str, float] | None = None):
         self.api, self.width, self.height, self.fov = api, width, height, fov
+        self.flip_yz = flip_yz  # a UE5-style build: its API frame has y and z negated relative to the world
         self.camera_pitch = {"0": 0.0, "3": -90.0, **(camera_pitch or {})}
+        self.camera_yaw = dict(camera_yaw or {})  # mount yaw (degrees) per camera, 0 when absent
         self.make_world = world
         self.world = world()
         self.port = port
@@ -296,8 +299,7 @@ class FakeAirSim:
             "simPause": ((bool,), self._pause),
             "simIsPaused": ((), lambda: self.world.paused),
             "simSetVehiclePose": ((dict, bool, str), self._set_pose),
-            "simGetVehiclePose": ((str,), lambda v: {"position": vec(self.world.position),
-                                                     "orientation": quat(self.world.orientation)}),
+            "simGetVehiclePose": ((str,), lambda v: self._pose_out(self.world.position, self.world.orientation)),
             "simGetImages": ((list, str, bool)[:cam_args], self._images),
             "simGetCameraInfo": ((str, str, bool)[:cam_args], self._camera_info),
             "simGetCollisionInfo": ((str,), lambda v: dict(self.world.collision)),
@@ -315,12 +317,22 @@ class FakeAirSim:
                 _typed(name, len(params), v, t, f"argument {i + 1}")
         return fn(*params)
 
+    def _flip(self, pos, q):
+        """World <-> API frame (the flip is its own inverse)."""
+        if not self.flip_yz:
+            return tuple(pos), tuple(q)
+        return (pos[0], -pos[1], -pos[2]), (q[0], q[1], -q[2], -q[3])
+
+    def _pose_out(self, pos, q) -> dict:
+        pos, q = self._flip(pos, q)
+        return {"position": vec(pos), "orientation": quat(q)}
+
     def _pause(self, on: bool) -> None:
         self.world.paused = on
 
     def _set_pose(self, pose: Any, ignore_collision: bool, vehicle: str) -> None:
         self._vehicle(vehicle, "simSetVehiclePose", 3)
-        pos, q = _parse_pose("simSetVehiclePose", 3, pose)
+        pos, q = self._flip(*_parse_pose("simSetVehiclePose", 3, pose))
         w = self.world
         new = np.array(pos)
         if not ignore_collision:
@@ -341,7 +353,9 @@ class FakeAirSim:
                           f"The exception is: Vehicle API for '{vehicle}' is not available.")
 
     def _cam_pose(self, camera: str):
-        q = quat_mul(self.world.orientation, pitch_quat(self.camera_pitch[camera]))
+        h = math.radians(self.camera_yaw.get(camera, 0.0)) / 2
+        mount = quat_mul((math.cos(h), 0.0, 0.0, math.sin(h)), pitch_quat(self.camera_pitch[camera]))
+        q = quat_mul(self.world.orientation, mount)
         return self.world.position, q
 
     def _camera(self, camera: str, name: str, n: int) -> None:
@@ -356,14 +370,14 @@ class FakeAirSim:
         pos, q = self._cam_pose(camera)
         f = (self.width / 2) / math.tan(math.radians(self.fov) / 2)
         proj = [[f, 0.0, self.width / 2, 0.0], [0.0, f, self.height / 2, 0.0], [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1.0, 0.0]]
-        return {"pose": {"position": vec(pos), "orientation": quat(q)}, "fov": float(self.fov),
+        return {"pose": self._pose_out(pos, q), "fov": float(self.fov),
                 "proj_mat": {"matrix": proj}}
 
     def _object_pose(self, name: str) -> dict:
         for b in self.world.boxes:
             if re.fullmatch(name, b.name, re.I):
                 c = (np.array(b.lo) + np.array(b.hi)) / 2
-                return {"position": vec(c), "orientation": quat((1, 0, 0, 0))}
+                return self._pose_out(c, (1, 0, 0, 0))
         return {"position": vec((NAN, NAN, NAN)), "orientation": quat((NAN, NAN, NAN, NAN))}
 
     def _set_seg(self, regex: str, object_id: int, is_regex: bool) -> bool:
@@ -421,8 +435,9 @@ class FakeAirSim:
                 renders[cam] = self.render(cam)
             rgb, depth, seg = renders[cam]
             pos, q = self._cam_pose(cam)
-            resp = {"image_data_uint8": b"", "image_data_float": [], "camera_position": vec(pos),
-                    "camera_orientation": quat(q), "time_stamp": time.time_ns(), "message": "",
+            api_pose = self._pose_out(pos, q)
+            resp = {"image_data_uint8": b"", "image_data_float": [], "camera_position": api_pose["position"],
+                    "camera_orientation": api_pose["orientation"], "time_stamp": time.time_ns(), "message": "",
                     "pixels_as_float": as_float, "compress": compress, "width": self.width, "height": self.height,
                     "image_type": kind}
             if self.api == "current":
