@@ -100,7 +100,7 @@ class CitysimDataset(Dataset):
     def __init__(self, cfg: CitysimDatasetConfig):
         super().__init__(cfg)
         if cfg.size < 18:
-            raise AvosError(f"dataset.size={cfg.size}: use at least 18 (one task per difficulty and category)")
+            raise AvosError(f"dataset.size={cfg.size}: use at least 18 (every difficulty and category gets a task)")
         if cfg.workers < 1:
             raise AvosError(f"dataset.workers={cfg.workers}: use at least 1")
 

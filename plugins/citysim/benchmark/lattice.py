@@ -15,7 +15,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from avos_core.types import SceneInfo
+from avos_core.types import Action, SceneInfo
 
 # (di, dj, dk) of the six moves and their heading index (0: +x, 1: +y, 2: -x, 3: -y; None: vertical)
 DIRS = np.array([[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
@@ -76,23 +76,34 @@ class PathResult:
     actions: int  # moves + turns + the final Stop, following the path from the start yaw
 
 
-def count_actions(lat: Lattice, nodes: list[int], start_yaw: float, goal_yaw: float) -> int:
-    """Actions to fly `nodes` from `start_yaw` and face `goal_yaw`, then Stop.
+def path_actions(lat: Lattice, nodes: list[int], start_yaw: float, goal_yaw: float) -> list[Action]:
+    """The actions that fly `nodes` from `start_yaw`, turn to `goal_yaw` and Stop.
 
-    A move along the heading or 90 degrees off it needs no turn; a backward move needs one
-    turn first. Then turns to the goal yaw (0, 1 or 2) and the Stop.
+    A move along the heading or 90 degrees off it needs no turn; a backward move is a left
+    turn and then a move to the left. At the goal, the shorter way round to the goal yaw.
     """
     h = int(round(start_yaw / 90.0)) % 4
-    n = 0
+    out: list[Action] = []
     for a, b in zip(nodes, nodes[1:]):
-        step = lat.ijk[b] - lat.ijk[a]
-        d = int(np.flatnonzero(np.all(DIRS == step, axis=1))[0])
-        if HEADING[d] is not None and (HEADING[d] - h) % 4 == 2:
-            n += 1
+        d = int(np.flatnonzero(np.all(DIRS == lat.ijk[b] - lat.ijk[a], axis=1))[0])
+        if HEADING[d] is None:
+            out.append(Action.GO_UP if DIRS[d][2] > 0 else Action.GO_DOWN)
+            continue
+        rel = (HEADING[d] - h) % 4
+        if rel == 2:
+            out.append(Action.TURN_LEFT)
             h = (h + 1) % 4
-        n += 1
+            rel = 1
+        out.append({0: Action.GO_FORWARD, 1: Action.GO_LEFT, 3: Action.GO_RIGHT}[rel])
     g = int(round(goal_yaw / 90.0)) % 4
-    return n + min((g - h) % 4, (h - g) % 4) + 1
+    left = (g - h) % 4
+    out += [Action.TURN_LEFT] * left if left <= 2 else [Action.TURN_RIGHT] * (4 - left)
+    return out + [Action.STOP]
+
+
+def count_actions(lat: Lattice, nodes: list[int], start_yaw: float, goal_yaw: float) -> int:
+    """Steps an episode needs to follow the path, Stop included (compared with the step limit)."""
+    return len(path_actions(lat, nodes, start_yaw, goal_yaw))
 
 
 def shortest_path(lat: Lattice, start: int, blocked: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],

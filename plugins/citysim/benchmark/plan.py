@@ -94,7 +94,7 @@ def plan(size: int = 2420, seed: int = 0) -> list[TaskSpec]:
     """Every task's difficulty, category, scene and city; deterministic in (size, seed)."""
     if size < len(DIFFICULTIES) * len(CATEGORIES):
         raise AvosError(f"benchmark size {size} is too small; use at least {len(DIFFICULTIES) * len(CATEGORIES)} "
-                        "(one task per difficulty and category)")
+                        "(so that every difficulty and every category gets a task)")
     diffs = scaled_counts(PAPER_DIFFICULTY_COUNTS, size)
     cats = scaled_counts(PAPER_CATEGORY_COUNTS, size)
     table = joint_counts(diffs, cats)
