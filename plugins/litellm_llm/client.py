@@ -140,6 +140,7 @@ class LiteLLM(LLM):
     # -- the query loop ---------------------------------------------------------------------
     def ask(self, query: Query, counters: Counter) -> Any:
         counters["llm_calls"] += 1
+        counters[f"llm_calls_{query.kind}"] += 1
         prompt = self.templates.render(query)
         messages = [user_message(prompt, query.images(), self.cfg.image_max_side, self.cfg.jpeg_quality)]
         for attempt in range(self.cfg.max_reasks + 1):
