@@ -282,4 +282,5 @@ def _retry_after(exc: BaseException) -> Optional[float]:
 
 
 def _scrub(text: str, key: str) -> str:
-    return text.replace(key, "***") if key and key != NO_KEY else text
+    # a very short "key" (a test value like "x") would blank ordinary letters; real keys are long
+    return text.replace(key, "***") if key and key != NO_KEY and len(key) >= 8 else text
