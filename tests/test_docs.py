@@ -81,7 +81,8 @@ def conf_files() -> list[str]:
 
 @pytest.mark.parametrize("choice", conf_files())
 def test_every_config_file_is_documented(choice):
-    assert f"`{choice}`" in ALL_DOCS or f"{choice}" in ALL_DOCS, f"{choice} is not mentioned in docs/"
+    mentioned = re.search(rf"(?<![\w/]){re.escape(choice)}(?![\w])", ALL_DOCS) is not None
+    assert mentioned, f"{choice} is not mentioned in docs/"
 
 
 def test_every_config_group_is_documented():
@@ -103,7 +104,8 @@ def cli_options() -> list[tuple[str, str]]:
     for cmd in ("avos-plugins", "avos-summarize", "avos-dataset"):
         exe = bindir / cmd
         helps = [subprocess.run([str(exe), "--help"], capture_output=True, text=True).stdout]
-        sub = re.search(r"\{([a-z0-9_,-]+)\}", helps[0])
+        usage = helps[0].split("\n\n")[0]  # subcommands appear as {a,b,c} in the usage paragraph
+        sub = re.search(r"\{([a-z0-9_,-]+)\}", usage)
         for s in (sub.group(1).split(",") if sub else []):
             out.append((cmd, s))
             helps.append(subprocess.run([str(exe), s, "--help"], capture_output=True, text=True).stdout)
@@ -120,7 +122,7 @@ def test_cli_commands_exist():
 def test_every_cli_option_is_documented(cmd, option):
     text = doc("cli.md")
     assert f"`{cmd}`" in text, f"docs/cli.md must document the command `{cmd}`"
-    assert f"`{option}" in text, f"docs/cli.md must document `{cmd}` option `{option}`"
+    assert f"`{option}" in text or f"`{cmd} {option}" in text, f"docs/cli.md must document `{cmd}` option `{option}`"
 
 
 def test_every_result_field_is_documented():
