@@ -14,7 +14,7 @@ from avos_core.errors import AvosError
 from avos_core.frames import (enu_to_ned, enu_yaw_to_ned, flip_yz, flip_yz_quaternion, ned_quaternion, ned_to_enu,
                               ned_yaw_pitch, ned_yaw_to_enu)
 from plugins.airsim import protocol as P
-from plugins.airsim.rpc import MsgpackRpcClient, RpcConnectionError, RpcRemoteError, RpcTimeout
+from plugins.airsim.rpc import MsgpackRpcClient, RpcConnectionError, RpcProtocolError, RpcRemoteError, RpcTimeout
 
 RNG = np.random.default_rng(3)
 
@@ -183,4 +183,26 @@ def test_rpc_skips_stale_responses_and_notifications():
     threading.Thread(target=serve, daemon=True).start()
     with MsgpackRpcClient("127.0.0.1", lst.getsockname()[1], timeout=3) as c:
         assert c.call("echo", 1, "two", b"\x00\xff") == {"echo": [1, "two", b"\x00\xff"]}
+    lst.close()
+
+
+def test_rpc_wrong_service_is_named():
+    """An HTTP server on the port: its reply is not msgpack-rpc, and the message says so at once."""
+    lst = socket.socket()
+    lst.bind(("127.0.0.1", 0))
+    lst.listen(1)
+
+    def serve():
+        conn, _ = lst.accept()
+        conn.recv(4096)
+        conn.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n")
+        time.sleep(0.5)
+        conn.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    t0 = time.monotonic()
+    with MsgpackRpcClient("127.0.0.1", lst.getsockname()[1], timeout=5) as c:
+        with pytest.raises(RpcProtocolError, match="not a msgpack-rpc message .is this AirSim's RPC port"):
+            c.call("ping")
+    assert time.monotonic() - t0 < 2
     lst.close()

@@ -31,12 +31,21 @@ class RpcTimeout(RpcError):
     """No answer within the deadline."""
 
 
+class RpcProtocolError(RpcError):
+    """The peer does not speak msgpack-rpc (a wrong port, another service)."""
+
+
 class RpcRemoteError(RpcError):
     """The server answered with an error (unknown method, wrong argument count, bad argument, ...)."""
 
     def __init__(self, method: str, error: Any):
         self.method, self.error = method, error
         super().__init__(f"{method}: server error: {error_text(error)}")
+
+
+def _short(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def error_text(error: Any) -> str:
@@ -104,6 +113,10 @@ class MsgpackRpcClient:
             try:
                 self._send(payload, deadline)
                 return self._receive(method, msgid, deadline)
+            except (msgpack.exceptions.UnpackException, ValueError):
+                self.close()
+                raise RpcProtocolError(f"{method}: {self.address} answered with bytes that are not msgpack "
+                                       f"(is this AirSim's RPC port?)") from None
             except socket.timeout:
                 self.close()
                 raise RpcTimeout(f"{method}: no answer from {self.address} within {budget:g} s") from None
@@ -123,7 +136,9 @@ class MsgpackRpcClient:
         while True:
             for msg in unpacker:
                 if not isinstance(msg, (list, tuple)) or not msg:
-                    continue
+                    self.close()
+                    raise RpcProtocolError(f"{method}: {self.address} answered {_short(msg)}, not a msgpack-rpc "
+                                           f"message (is this AirSim's RPC port?)")
                 if msg[0] == RESPONSE and len(msg) == 4 and msg[1] == msgid:
                     if msg[2] is not None:
                         raise RpcRemoteError(method, msg[2])

@@ -30,7 +30,7 @@ from avos_core.motion import apply_action
 from avos_core.types import Action, Intrinsics, Observation, Pose, SceneInfo, StepOutcome, Task, normalize_yaw
 
 from plugins.airsim import protocol as P
-from plugins.airsim.rpc import MsgpackRpcClient, RpcConnectionError, RpcError, RpcRemoteError, RpcTimeout
+from plugins.airsim.rpc import MsgpackRpcClient, RpcConnectionError, RpcError, RpcTimeout
 
 log = logging.getLogger("avos.airsim")
 
@@ -382,7 +382,7 @@ class AirSimSimulator(Simulator):
                 log.warning("airsim: %s; reconnecting in %.1f s (attempt %d of %d)", exc, wait, attempt + 1, attempts)
                 time.sleep(wait)
                 self.reconnects += 1
-            except RpcRemoteError as exc:
+            except RpcError as exc:  # a server error or not msgpack-rpc at all: a retry would not help
                 raise AirSimError(f"airsim at {self.client.address}: {exc}") from None
         raise AirSimError(f"airsim at {self.client.address}: {last}; gave up after {attempts} reconnect attempt(s) over "
                           f"{time.monotonic() - started:.1f} s (is the simulator still running?)")
