@@ -206,3 +206,29 @@ def test_rpc_wrong_service_is_named():
             c.call("ping")
     assert time.monotonic() - t0 < 2
     lst.close()
+
+
+IMAGE_RESPONSE_KEYS = {"image_data_uint8", "image_data_float", "camera_position", "camera_orientation", "time_stamp",
+                       "message", "pixels_as_float", "compress", "width", "height", "image_type"}
+
+
+@pytest.mark.parametrize("api", ["legacy", "current"])
+def test_double_answers_with_airsim_shapes(api):
+    """The double's answers carry AirSim's fields and msgpack types: bin image bytes, float32 real_T."""
+    with FakeAirSim(api=api) as srv, MsgpackRpcClient("127.0.0.1", srv.port) as c:
+        extra = [False] if api == "current" else []
+        reqs = [P.image_request("0", P.SCENE, False, True), P.image_request("0", P.DEPTH_PLANAR, True, False)]
+        scene, depth = c.call("simGetImages", reqs, "", *extra)
+        keys = IMAGE_RESPONSE_KEYS | ({"camera_name"} if api == "current" else set())
+        assert set(scene) == keys and set(depth) == keys
+        assert isinstance(scene["image_data_uint8"], bytes) and scene["image_data_uint8"][:4] == b"\x89PNG"
+        assert all(np.float32(v) == v for v in depth["image_data_float"][:100])
+        assert set(scene["camera_position"]) == {"x_val", "y_val", "z_val"}
+        assert set(scene["camera_orientation"]) == {"w_val", "x_val", "y_val", "z_val"}
+        info = c.call("simGetCameraInfo", "0", "", *extra)
+        assert set(info) == {"pose", "fov", "proj_mat"} and len(info["proj_mat"]["matrix"]) == 4
+        col = c.call("simGetCollisionInfo", "")
+        assert set(col) == {"has_collided", "penetration_depth", "time_stamp", "normal", "impact_point", "position",
+                            "object_name", "object_id"}
+        with pytest.raises(RpcRemoteError, match="std::bad_cast .Pose has keys"):
+            c.call("simSetVehiclePose", {"position": {"x_val": 0, "y_val": 0, "z_val": 0}}, True, "")
