@@ -195,6 +195,17 @@ class ActionLattice:
             node = p
         return None
 
+    @staticmethod
+    def path(pred: np.ndarray, source: int, goal: int) -> list[int]:
+        """Nodes from `source` to `goal` along the predecessor array (empty when unreachable)."""
+        out = [int(goal)]
+        while out[-1] != source:
+            p = int(pred[out[-1]])
+            if p < 0 or len(out) > len(pred):
+                return []
+            out.append(p)
+        return out[::-1]
+
     def move_action(self, pose: Pose, src: int, dst: int, face_travel: bool = True) -> Action:
         """The action that takes the UAV from node `src` to its neighbour `dst`.
 

@@ -30,10 +30,10 @@ def reduce_per_cell(idx: np.ndarray, values: np.ndarray, weights: np.ndarray | N
     values = np.broadcast_to(np.asarray(values, float), idx.shape)
     w = np.ones_like(values) if weights is None else np.broadcast_to(np.asarray(weights, float), idx.shape)
     cells, inv, counts = np.unique(idx, return_inverse=True, return_counts=True)
-    wsum = np.bincount(inv, weights=w, minlength=len(cells))
-    vsum = np.bincount(inv, weights=w * values, minlength=len(cells))
+    wsum = np.bincount(inv, weights=w, minlength=len(cells)).astype(float)  # an empty input comes back int
+    vsum = np.bincount(inv, weights=w * values, minlength=len(cells)).astype(float)
     mean_v = np.divide(vsum, wsum, out=np.zeros_like(vsum), where=wsum > 0)
-    return cells, mean_v, wsum / counts
+    return cells, mean_v, wsum / np.maximum(counts, 1)
 
 
 class ValueMap:

@@ -15,10 +15,10 @@ from avos_core.errors import AvosError
 from avos_core.interfaces import Memory, Perceiver, Planner
 from avos_core.maps.frontiers import ActionLattice, Frontier, cluster_frontiers, frontier_mask
 from avos_core.motion import in_bounds_moves, predict
-from avos_core.types import Action, Decision, Detections, Observation, TaskView
+from avos_core.types import Action, Decision, Observation, TaskView
 
 from plugins.baselines.mapping import CoarseMap, semantic_prompts
-from plugins.baselines.identify import identify_target
+from plugins.baselines.identify import candidates_from, identify_target
 
 
 @dataclass
@@ -31,6 +31,7 @@ class MapConfig:
     sky_is_free: bool = True  # rays without a hit (sky, beyond the depth clip) carve free space to max depth
     segment: bool = False  # run the segmenter and keep per-voxel class counts (L3MVN, STMR)
     prompts: str = "vocabulary"  # segmenter prompts: vocabulary (every class it knows) or related (related-semantics query)
+    max_candidates: int = 8  # identification candidates: the largest detections of related classes (as PRPSearcher)
 
 
 class MappingPerceiver(Perceiver):
@@ -50,32 +51,40 @@ class MappingPerceiver(Perceiver):
         s = task.scene
         memory.map = CoarseMap(s, self.cfg.cell_xy or s.x_interval, self.cfg.cell_z or s.z_interval,
                                self.cfg.ray_columns, self.cfg.sky_is_free)
-        memory.prompts = []
-        memory.detections = None
-        if self.cfg.segment:
-            if self.segmenter is None:
-                raise AvosError("agent.perceiver.segment is true but no segmenter is configured (segmenter=gt)")
-            if self.cfg.prompts == "related" or self.segmenter.vocabulary():
-                memory.prompts = semantic_prompts(self.cfg.prompts, task, self.segmenter, self.llm, memory.counters)
-                memory.map.set_classes(memory.prompts)
+        memory.prompts, memory.related, memory.candidates = [], [], []
+        memory.detections, memory.labels_image = None, None
+        if not self.cfg.segment:
+            return
+        if self.segmenter is None:
+            raise AvosError("agent.perceiver.segment is true but no segmenter is configured (segmenter=gt)")
+        # the related semantics are asked for every segmenting baseline: they pick the
+        # identification candidates exactly as PRPSearcher's perceiver does
+        memory.related = semantic_prompts("related", task, self.segmenter, self.llm, memory.counters)
+        if self.cfg.prompts == "related":
+            memory.prompts = list(memory.related)
+        elif self.segmenter.vocabulary():
+            memory.prompts = semantic_prompts("vocabulary", task, self.segmenter, self.llm, memory.counters)
+        if memory.prompts:
+            memory.map.set_classes(memory.prompts)
 
     def perceive(self, obs: Observation, memory: Memory) -> None:
-        labels = None
-        if self.cfg.segment and not memory.prompts and self.cfg.prompts == "vocabulary":
+        if not self.cfg.segment:
+            memory.map.integrate(obs, None)
+            return
+        if not memory.prompts:
             # a segmenter that learns its classes from the sensor (gt) knows none before its first
             # frame: one call without prompts lets it read them, then its whole vocabulary is the prompt
             self.segmenter.segment(obs, [])
             memory.prompts = semantic_prompts("vocabulary", memory.task, self.segmenter, self.llm, memory.counters)
             memory.map.set_classes(memory.prompts)
-        if self.cfg.segment and memory.prompts:
-            det = self.segmenter.segment(obs, memory.prompts)
-            if len(det):
-                # label_image lets later masks win: put the most confident last
-                order = np.argsort(det.scores, kind="stable")
-                det = Detections(det.masks[order], det.boxes[order], [det.labels[i] for i in order], det.scores[order])
-            labels = det.label_image(memory.prompts)
-            memory.detections = det
-        memory.labels_image = labels
+        det = self.segmenter.segment(obs, memory.prompts)
+        index = {c: i for i, c in enumerate(memory.prompts)}
+        labels = np.full(obs.depth.shape, -1, np.int64)
+        for k in np.argsort(det.scores, kind="stable"):  # more confident masks overwrite less confident ones
+            if det.labels[k] in index:
+                labels[det.masks[k]] = index[det.labels[k]]
+        memory.detections, memory.labels_image = det, labels
+        memory.candidates = candidates_from(det, obs, set(memory.related), self.cfg.max_candidates)
         memory.map.integrate(obs, labels)
 
 
@@ -194,6 +203,7 @@ class FrontierPlanner(BaselinePlanner):
     def reset(self, task: TaskView, memory: Memory) -> None:
         super().reset(task, memory)
         self.goal: Optional[int] = None
+        self.path: list[int] = []
         self.goal_age = 0
 
     def frontiers(self, memory: Memory) -> list[Frontier]:
@@ -205,29 +215,35 @@ class FrontierPlanner(BaselinePlanner):
         """Index of the frontier to go to (costs are path lengths in metres, inf = unreachable)."""
         raise NotImplementedError
 
+    def _follow(self, obs: Observation, memory: Memory, src: int) -> Optional[Action]:
+        """The next action along the stored path, None when the UAV left it or the way is blocked."""
+        if self.goal is None or src == self.goal or src not in self.path:
+            return None
+        hop = self.path[self.path.index(src) + 1]
+        a = self.lattice.move_action(obs.pose, src, hop, self.cfg.face_travel)
+        return a if self.move_clear(obs, a, memory) else None
+
     def choose(self, obs: Observation, memory: Memory) -> tuple[Action, dict]:
-        src, dist, pred = self.paths(obs, memory)
-        replan = self.goal is None or self.goal == src or self.goal_age >= self.cfg.replan_every \
-            or not np.isfinite(dist[self.goal])
+        src = self.lattice.node_of(obs.pose.position)
         info: dict = {}
-        if replan:
-            self.goal, self.goal_age = None, 0
-            fr = self.frontiers(memory)
+        a = self._follow(obs, memory, src) if self.goal_age < self.cfg.replan_every else None
+        if a is None:
+            self.goal, self.path, self.goal_age = None, [], 0
             memory.counters["replans"] += 1
+            _, dist, pred = self.paths(obs, memory)
+            fr = self.frontiers(memory)
             if fr:
                 nodes, costs = self.goal_nodes(np.stack([f.waypoint for f in fr]), dist)
                 usable = (nodes >= 0) & (nodes != src) & np.isfinite(costs)
                 if usable.any():
-                    costs = np.where(usable, costs, np.inf)
-                    k = self.select(fr, costs, obs, memory)
-                    if 0 <= k < len(fr) and np.isfinite(costs[k]):
+                    k = self.select(fr, np.where(usable, costs, np.inf), obs, memory)
+                    if 0 <= k < len(fr) and usable[k]:
                         self.goal = int(nodes[k])
+                        self.path = self.lattice.path(pred, src, self.goal)
                         info["frontier"] = fr[k].waypoint.round(1).tolist()
+            a = self._follow(obs, memory, src)
         self.goal_age += 1
-        if self.goal is not None:
-            a = self.step_toward(obs, src, self.goal, pred)
-            if a is not None:
-                return a, info
-            self.goal = None
+        if a is not None:
+            return a, info
         memory.counters["wander_steps"] += 1
         return self.wander(obs, memory), info

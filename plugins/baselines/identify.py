@@ -10,22 +10,27 @@ from avos_core.queries import Candidate, TargetIdentificationQuery
 from avos_core.types import Detections, Observation, TaskView
 
 
-def candidates_from(det: Optional[Detections], obs: Observation) -> list[Candidate]:
-    """Segmenter detections as identification candidates, with their median depth from the agent's sensor."""
-    if det is None or len(det) == 0:
+def candidates_from(det: Optional[Detections], obs: Observation, classes: set[str], limit: int) -> list[Candidate]:
+    """The `limit` largest detections of `classes`, with their median depth from the agent's own sensor."""
+    if det is None or len(det) == 0 or limit <= 0:
         return []
+    keep = [i for i, lbl in enumerate(det.labels) if lbl in classes]
+    if not keep:
+        return []
+    areas = det.masks[keep].reshape(len(keep), -1).sum(axis=1)
     out = []
-    for mask, box, label, score in zip(det.masks, det.boxes, det.labels, det.scores):
-        d = obs.depth[mask]
+    for j in np.argsort(-areas, kind="stable")[:limit]:
+        i = keep[int(j)]
+        d = obs.depth[det.masks[i]]
         d = d[np.isfinite(d) & (d < obs.max_depth - 1e-3)]
-        out.append(Candidate(tuple(float(b) for b in box), label, float(score),
-                             float(np.median(d)) if len(d) else None, mask))
+        out.append(Candidate(tuple(float(b) for b in det.boxes[i]), det.labels[i], float(det.scores[i]),
+                             float(np.median(d)) if len(d) else None, det.masks[i]))
     return out
 
 
 def identify_target(llm, obs: Observation, task: TaskView, target_image: np.ndarray, memory: Memory) -> bool:
     """Ask whether the target is in the current view; counts the calls and positive answers."""
-    cands = candidates_from(getattr(memory, "detections", None), obs)
+    cands = list(getattr(memory, "candidates", []))
     q = TargetIdentificationQuery(task.target_text, obs.rgb, target_image, task.category, cands)
     ans = llm.ask(q, memory.counters)
     memory.counters["identify_queries"] += 1
