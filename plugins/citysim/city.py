@@ -423,6 +423,8 @@ class CityBuilder:
             else:
                 if r.random() < 0.5:
                     self._garbage_station(cx0 + 3.0, cy0 + 2.0, 90.0)
+                if r.random() < 0.8 and self.try_take((cx0 + cx1) / 2, (cy0 + cy1) / 2, 3.0, 3.0):
+                    self._pavilion((cx0 + cx1) / 2, (cy0 + cy1) / 2, self.SIDEWALK_Z + 0.02)
                 self._lawn_area((cx0, cy0, cx1, cy1), trees=True)
 
     # --- buildings ---------------------------------------------------------------------------
@@ -596,15 +598,19 @@ class CityBuilder:
         x0, y0, x1, y1 = inner
         # a lawn strip with trees on one side ("the lawn parking lot"), the lot on the rest
         if (x1 - x0) > (y1 - y0):
-            split = x0 + float(r.uniform(5, 8))
+            split = x0 + float(r.uniform(6, 9))
             if r.random() < 0.8:
                 self._garbage_station((x0 + split) / 2, y1 - 3.0, 0.0)
+            if r.random() < 0.5 and self.try_take((x0 + split) / 2, y0 + 4.0, 3.0, 3.0):
+                self._pavilion((x0 + split) / 2, y0 + 4.0, self.SIDEWALK_Z + 0.02)
             self._lawn_area((x0, y0, split, y1), trees=True)
             lot = (split + 1, y0, x1, y1)
         else:
-            split = y0 + float(r.uniform(5, 8))
+            split = y0 + float(r.uniform(6, 9))
             if r.random() < 0.8:
                 self._garbage_station(x1 - 3.0, (y0 + split) / 2, 90.0)
+            if r.random() < 0.5 and self.try_take(x0 + 4.0, (y0 + split) / 2, 3.0, 3.0):
+                self._pavilion(x0 + 4.0, (y0 + split) / 2, self.SIDEWALK_Z + 0.02)
             self._lawn_area((x0, y0, x1, split), trees=True)
             lot = (x0, split + 1, x1, y1)
         lid = self._parking_lot(lot, lawn=True)
@@ -766,19 +772,19 @@ class CityBuilder:
         for x in xs:
             w = self.rw_x[x]
             for y in np.arange(Y0 + 10, Y1 - 10, 9.0):
-                if any(abs(y - yy) < self.rw_y[yy] / 2 + 8 for yy in ys) or r.random() > 0.18:
+                if any(abs(y - yy) < self.rw_y[yy] / 2 + 8 for yy in ys) or r.random() > 0.22:
                     continue
                 side = self.pick([-1, 1])
-                cls = self.pick(["car"] * 10 + ["truck"] * 3 + ["police car"] * 1 + ["jeep"] * 2)
+                cls = self.pick(["car"] * 8 + ["truck"] * 4 + ["police car"] * 1 + ["jeep"] * 2)
                 cx = x + side * (w / 2 - 1.8)
                 self._vehicle(cls, cx, float(y), 0.0, 90.0 if side > 0 else -90.0, parked="roadside")
         for y in ys:
             w = self.rw_y[y]
             for x in np.arange(X0 + 10, X1 - 10, 9.0):
-                if any(abs(x - xx) < self.rw_x[xx] / 2 + 8 for xx in xs) or r.random() > 0.18:
+                if any(abs(x - xx) < self.rw_x[xx] / 2 + 8 for xx in xs) or r.random() > 0.22:
                     continue
                 side = self.pick([-1, 1])
-                cls = self.pick(["car"] * 10 + ["truck"] * 3 + ["police car"] * 1 + ["jeep"] * 2)
+                cls = self.pick(["car"] * 8 + ["truck"] * 4 + ["police car"] * 1 + ["jeep"] * 2)
                 cy = y + side * (w / 2 - 1.8)
                 self._vehicle(cls, float(x), cy, 0.0, 180.0 if side > 0 else 0.0, parked="roadside")
 
@@ -801,6 +807,9 @@ class CityBuilder:
     def _park_block(self, inner) -> None:
         r, mb = self.rng, self.mb
         x0, y0, x1, y1 = inner
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            self._lawn_area(inner, trees=True)
+            return
         z = self.SIDEWALK_Z + 0.02
         lid = self.new("lawn", color="green", park=True)
         mb.ground(x0, y0, x1, y1, z, self.tex["grass"], lid, CLS["lawn"], (4.0, 4.0))
@@ -811,8 +820,11 @@ class CityBuilder:
         self.take(x0, cy - 1.5, x1, cy + 1.5)
         self.take(cx - 1.5, y0, cx + 1.5, y1)
         # pavilion on a plaza near the crossing of the paths
-        px, py = cx + self.pick([-1, 1]) * 6.5, cy + self.pick([-1, 1]) * 6.5
-        self._pavilion(px, py, z)
+        for _ in range(int(r.integers(1, 4))):
+            px = float(r.uniform(x0 + 4, x1 - 4))
+            py = float(r.uniform(y0 + 4, y1 - 4))
+            if self.try_take(px, py, 3.0, 3.0):
+                self._pavilion(px, py, z)
         for q in range(int(r.integers(2, 5))):
             bx = float(r.uniform(x0 + 2, x1 - 2))
             if self.try_take(bx - 0.0, cy + 2.2, 1.0, 0.4):
@@ -846,7 +858,6 @@ class CityBuilder:
         cname = self.pick(["white", "red", "green", "brown"])
         col = T.COLORS[cname]
         pid = self.new("pavilion", color=cname)
-        self.take(x - 3, y - 3, x + 3, y + 3)
         for sx in (-1, 1):
             for sy in (-1, 1):
                 mb.prism(x + sx * 2.2, y + sy * 2.2, z, z + 2.8, 0.15, self.atlas.solid(col), pid, CLS["pavilion"], sides=6)
@@ -876,7 +887,7 @@ class CityBuilder:
         return bid
 
     def _garbage_station(self, x: float, y: float, yaw: float) -> Optional[int]:
-        if not self.try_take(x, y, 2.4, 2.4):
+        if not self.try_take(x, y, 1.9, 1.9):
             return None
         r, mb = self.rng, self.mb
         z = self.SIDEWALK_Z
@@ -891,18 +902,18 @@ class CityBuilder:
         lat = np.array([-f[1], f[0], 0.0])
         c = np.array([x, y, 0.0])
         # a row of coloured bins under a canopy over the back half: lids stay visible from the air
-        bw = 3.6 / n
+        bw = 3.0 / n
         for k, (_, col) in enumerate(bins):
-            p = c + lat * (-1.8 + bw * (k + 0.5)) + f * 0.1
-            mb.box(p[0], p[1], z, yaw, bw * 0.85, 1.1, 1.15, {"top": self.atlas.solid(tuple(int(v * 0.8) for v in col)),
+            p = c + lat * (-1.5 + bw * (k + 0.5)) + f * 0.05
+            mb.box(p[0], p[1], z, yaw, bw * 0.85, 1.0, 1.15, {"top": self.atlas.solid(tuple(int(v * 0.8) for v in col)),
                                                              "all": self.atlas.solid(col)}, gid, CLS["garbage station"])
-        back = c - f * 0.95
-        mb.box(back[0], back[1], z, yaw, 4.0, 0.12, 2.3, wall, gid, CLS["garbage station"])
+        back = c - f * 0.7
+        mb.box(back[0], back[1], z, yaw, 3.4, 0.12, 2.3, wall, gid, CLS["garbage station"])
         for s_ in (-1, 1):
-            p = c + lat * s_ * 2.0 - f * 0.3
-            mb.box(p[0], p[1], z, yaw, 0.1, 1.4, 2.3, wall, gid, CLS["garbage station"])
-        roof = c - f * 0.5
-        mb.box(roof[0], roof[1], z + 2.3, yaw, 4.2, 1.2, 0.12, self.atlas.solid(T.COLORS[roof_name]), gid,
+            p = c + lat * s_ * 1.7 - f * 0.2
+            mb.box(p[0], p[1], z, yaw, 0.1, 1.1, 2.3, wall, gid, CLS["garbage station"])
+        roof = c - f * 0.35
+        mb.box(roof[0], roof[1], z + 2.3, yaw, 3.6, 0.9, 0.12, self.atlas.solid(T.COLORS[roof_name]), gid,
                CLS["garbage station"], bottom=True)
         return gid
 
@@ -1106,14 +1117,18 @@ class CityBuilder:
                     self._vending(q[0], q[1], out_yaw)
                 elif roll < 0.45:
                     self._cabinet(p[0], p[1], out_yaw)
-                elif roll < 0.47 and L > 30:
+                elif roll < 0.48 and L > 30:
                     q = p + inward * 0.3
                     if self.try_take(q[0], q[1], 3.8, 3.8):
                         self._bus_station(q[0], q[1], out_yaw)
                         t += 6.0
-                elif roll < 0.49:
+                elif roll < 0.50:
                     self._poster_stand(p[0], p[1], z)
-                elif roll < 0.505:
+                elif roll < 0.52:
+                    q = p + inward * 1.1
+                    if self._garbage_station(q[0], q[1], out_yaw):
+                        t += 2.0
+                elif roll < 0.535:
                     q = p + inward * 0.8
                     self._billboard_standalone(q[0], q[1], z, out_yaw, on_poles=True)
                 t += float(r.uniform(2.5, 5.0))
