@@ -171,7 +171,10 @@ def _task(cfg: Any) -> Any:
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     try:
-        return runner.run(cfg, run_dir)
+        result = runner.run(cfg, run_dir)
+        if result.get("incomplete") and hc.mode != RunMode.MULTIRUN:
+            sys.exit(3)  # stopped early (budget, max_episode_errors): resumable, but not a finished run
+        return result
     except AvosError as exc:
         if hc.mode == RunMode.MULTIRUN:
             # one failing sweep member must not stop the others; the sweep summary lists it as missing

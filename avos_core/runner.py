@@ -276,6 +276,7 @@ def run(cfg: DictConfig, run_dir: Path, console=None) -> dict[str, Any]:
     result = write_metrics(run_dir, records, str(cfg.agent.get("name", "agent")), console)
     result["wall_time_s"] = elapsed
     missing = len(tasks) - len(records)
+    result["incomplete"] = missing
     if missing:
         console.print(f"[yellow]run stopped early: {missing} task(s) not run; re-run with hydra.run.dir={run_dir} to resume[/]")
     if stats["err"] or result["n_errors"]:

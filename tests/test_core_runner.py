@@ -103,3 +103,14 @@ def test_reference_protocol_is_recorded(boxes_tasks, tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["protocol"] == "reference"
     assert all(r["protocol"] == "reference" for r in read_jsonl(out / "results.jsonl"))
+
+
+def test_a_run_stopped_early_exits_3_and_resumes(boxes_tasks, tmp_path):
+    out = tmp_path / "run"
+    p = run_avos(*BOXES_ARGS, "simulator.fail_on_task=1", "runner.max_episode_errors=1", f"hydra.run.dir={out}",
+                 tasks=boxes_tasks)
+    assert p.returncode == 3, p.stderr
+    assert "run stopped early" in p.stderr and f"hydra.run.dir={out}" in p.stderr
+    assert len(read_jsonl(out / "results.jsonl")) < 6
+    run_avos(*BOXES_ARGS, "runner.retry_errors=true", f"hydra.run.dir={out}", tasks=boxes_tasks, check=True)
+    assert len(read_jsonl(out / "results.jsonl")) == 6
