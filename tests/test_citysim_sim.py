@@ -31,7 +31,9 @@ def facade_pose(city, dist: float):
         half = (b.aabb_max[:2] - b.aabb_min[:2]) / 2
         front = b.center[:2] + f * (abs(f[0]) * half[0] + abs(f[1]) * half[1])
         p = front + f * dist
-        if s.x_min + 1 < p[0] < s.x_max - 1 and s.y_min + 1 < p[1] < s.y_max - 1 and b.attrs["height"] > 8:
+        back = p + f * 10.5  # where backing away leads
+        inside = all(s.x_min + 1 < q[0] < s.x_max - 1 and s.y_min + 1 < q[1] < s.y_max - 1 for q in (p, back))
+        if inside and b.attrs["height"] > 8 and not city.move_blocked([*p, 6.0], [*back, 6.0], 0.5):
             pose = Pose(float(p[0]), float(p[1]), 6.0, float(yaw + 180.0), 0.0)
             if city.point_clear(pose.position[None], 1.0)[0]:
                 return b, pose

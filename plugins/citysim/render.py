@@ -171,28 +171,46 @@ def look_at(eye, target) -> Pose:
 
 
 def close_up_pose(city: City, object_id: int) -> Pose:
-    """A viewpoint a few metres in front of the object (its facing when it has one), a bit above,
-    far enough that the object fills about half of a 90-degree view and some context shows."""
+    """A viewpoint from which the object fills a good part of a 90-degree view, with context.
+
+    Candidates lie in front of the object (its `facing`; a blade sign is seen side-on), then
+    at growing angles off it, at a distance of about its size and a few metres up; each is
+    scored on a small render by the object's unoccluded pixels (capped at 45 % of the frame so
+    that some surroundings stay in view). Eyes inside or against geometry are skipped.
+    """
     o = city.object(object_id)
     size = o.aabb_max - o.aabb_min
     extent = float(max(size[0], size[1], size[2] * 1.3, 1.0))
-    dist = float(np.clip(extent * 1.1, 3.0, 60.0))
     target = o.center.copy()
     facing = o.attrs.get("facing")
     if o.attrs.get("orientation") == "perpendicular" and facing is not None:
         facing = facing + 90.0
     base = math.radians(facing) if facing is not None else math.radians(-135.0)
+    small = Intrinsics().scaled(80, 60)
+    renderer = Renderer(city, small)
+    total = small.width * small.height
     best = None
-    renderer = Renderer(city, Intrinsics().scaled(160, 120))
-    for a in [base + d for d in (0.0, 0.5, -0.5, 1.0, -1.0, math.pi)]:
-        eye = target + np.array([math.cos(a) * dist, math.sin(a) * dist, 0.0])
-        eye[2] = max(target[2] + dist * 0.35, 1.5)
-        pose = look_at(eye, target)
-        n = renderer.count_visible(pose, object_id)
-        if best is None or n > best[0]:
-            best = (n, pose)
-        if n > 0.15 * 160 * 120:
-            break
+    angles, ups = (0.0, 0.45, -0.45, 0.9, -0.9, 1.35, -1.35, math.pi), (0.3, 0.1, 0.6)
+    if o.category == "vehicle":  # a three-quarter view from above shows paint, roof and sides
+        angles, ups = (0.7, -0.7, 1.57, -1.57, 2.4, -2.4, 0.0, math.pi), (0.55, 0.8, 0.3)
+    for da in angles:
+        for scale in (1.1, 0.75, 1.6):
+            dist = float(np.clip(extent * scale * (1.3 if o.category == "vehicle" else 1.0), 2.5, 60.0))
+            for up in ups:
+                a = base + da
+                eye = target + np.array([math.cos(a) * dist, math.sin(a) * dist, 0.0])
+                eye[2] = max(target[2] + dist * up, 1.2)
+                if not city.point_clear(eye[None], 0.3)[0]:
+                    continue
+                pose = look_at(eye, target)
+                n = renderer.count_visible(pose, object_id)
+                score = min(n, 0.45 * total)
+                if best is None or score > best[0]:
+                    best = (score, pose)
+            if best is not None and best[0] >= 0.12 * total:  # good enough at the preferred angle
+                return best[1]
+    if best is None:
+        return look_at(target + np.array([math.cos(base), math.sin(base), 0.6]) * extent * 1.2, target)
     return best[1]
 
 
