@@ -35,13 +35,14 @@ class OfflineConfig:
 
     seed: int = 0  # seeds every random choice (with the task id and step the query carries)
     identify_threshold: float = 0.6  # confidence needed to call the target identified
-    min_region_fraction: float = 0.004  # a candidate smaller than this share of the view is trusted less
-    confirm_distance: float = 18.0  # metres; farther candidates are trusted less (look-alikes from afar)
+    min_region_fraction: float = 0.0003  # a candidate smaller than this share of the view is trusted less
+    confirm_distance: float = 15.0  # metres; farther candidates are never confirmed (look-alikes from afar)
     target_crop: float = 0.6  # central share of the target image taken as the target's appearance
     colour_weight: float = 0.7  # weight of the colour histogram vs ORB local features
     default_action: str = "forward"  # when no advice is taken: forward (Go Forward if feasible) or random
     mention_attraction: float = 0.8  # attraction of a class the target text mentions ("next to the wall")
     look_alike_attraction: float = 0.6  # attraction of a class that looks like the target's from afar
+    context_attraction: float = 0.55  # scale of the table's near-by weights (max 0.8 -> 0.44, below the exploitation threshold)
     unrelated_attraction: float = 0.05  # attraction of a class the table does not relate to the target
 
 
@@ -123,7 +124,7 @@ class OfflineLLM(LLM):
             score = max(score, self.cfg.mention_attraction)
         if c in self._look_alikes(target):
             score = max(score, self.cfg.look_alike_attraction)
-        score = max(score, 0.75 * CS.NEAR.get(target or "", {}).get(c, 0.0))
+        score = max(score, self.cfg.context_attraction * CS.NEAR.get(target or "", {}).get(c, 0.0))
         return float(score)
 
     def related_classes(self, text: str, category: Optional[str], max_classes: int = 10,
@@ -142,7 +143,7 @@ class OfflineLLM(LLM):
         m = None if mask is None else mask.astype(np.uint8) * 255
         if m is not None and int(m.sum()) == 0:
             return None
-        h = cv2.calcHist([hsv], [0, 1, 2], m, [18, 4, 4], [0, 180, 0, 256, 0, 256]).ravel()
+        h = cv2.calcHist([hsv], [0, 1, 2], m, [18, 3, 3], [0, 180, 0, 256, 0, 256]).ravel()
         s = h.sum()
         return h / s if s > 0 else None
 
@@ -158,20 +159,43 @@ class OfflineLLM(LLM):
         return desc
 
     def _target_features(self, target_image: np.ndarray):
+        """Colour histogram and ORB descriptors of the target, cut out of its image with GrabCut.
+
+        Target images are close-ups with the target in the middle and context around it, so
+        GrabCut initialised with the central rectangle separates the target from the street;
+        when it keeps almost nothing the central crop stands in.
+        """
         key = id(target_image)
         hit = self._target_cache.get(key)
         if hit is not None and hit[0] is target_image:
             return hit[1], hit[2]
         h, w = target_image.shape[:2]
         f = self.cfg.target_crop
-        y0, x0 = int(h * (1 - f) / 2), int(w * (1 - f) / 2)
-        crop = target_image[y0: max(y0 + 1, h - y0), x0: max(x0 + 1, w - x0)]
-        feats = (self._hist(crop, None), self._orb_desc(crop, None))
+        x0, y0 = int(w * (1 - f) / 2), int(h * (1 - f) / 2)
+        x1, y1 = max(x0 + 1, w - x0), max(y0 + 1, h - y0)
+        mask = np.zeros((h, w), bool)
+        mask[y0:y1, x0:x1] = True
+        sw, sh = 160, max(8, round(160 * h / max(1, w)))
+        if w >= 16 and h >= 16:
+            small = cv2.resize(np.ascontiguousarray(target_image), (sw, sh), interpolation=cv2.INTER_AREA)
+            gc = np.zeros((sh, sw), np.uint8)
+            rect = (int(sw * (1 - f) / 2), int(sh * (1 - f) / 2), max(2, int(sw * f)), max(2, int(sh * f)))
+            try:
+                cv2.grabCut(cv2.cvtColor(small, cv2.COLOR_RGB2BGR), gc, rect, np.zeros((1, 65)), np.zeros((1, 65)), 4,
+                            cv2.GC_INIT_WITH_RECT)
+                fg = cv2.resize(((gc == 1) | (gc == 3)).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+                if fg.sum() >= 0.002 * h * w:
+                    mask = fg
+            except cv2.error:
+                pass
+        ys, xs = np.nonzero(mask)
+        crop = (slice(ys.min(), ys.max() + 1), slice(xs.min(), xs.max() + 1))
+        feats = (self._hist(target_image, mask), self._orb_desc(target_image[crop], mask[crop]))
         self._target_cache = {key: (target_image, *feats)}
         return feats
 
     def appearance(self, target_image: np.ndarray, image: np.ndarray, box: Any = None, mask: Any = None) -> float:
-        """Histogram intersection of HSV colour (18x4x4 bins) blended with the ORB match rate."""
+        """Histogram intersection of HSV colour (18x3x3 bins) blended with the ORB match rate."""
         t_hist, t_desc = self._target_features(target_image)
         if box is not None:
             x0, y0, x1, y1 = (int(round(v)) for v in box)
@@ -202,11 +226,12 @@ class OfflineLLM(LLM):
 
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any]) -> tuple[bool, float, int]:
-        """Best candidate by appearance x size x distance trust; identified when over the threshold."""
+        """Best candidate by appearance x size x distance trust; identified when over the threshold and
+        no farther than `confirm_distance` (a look-alike is never confirmed from afar)."""
         if target_image is None or not candidates:
             return False, 0.0, -1
         area_view = float(view.shape[0] * view.shape[1])
-        best, best_i = 0.0, -1
+        best, best_i, best_ok = 0.0, -1, False
         for i, c in enumerate(candidates):
             if not self.target_like(c.label, text, category):
                 continue
@@ -218,7 +243,8 @@ class OfflineLLM(LLM):
             conf = self.appearance(target_image, view, c.box, c.mask) * size * trust
             if conf > best:
                 best, best_i = conf, i
-        return best >= self.cfg.identify_threshold, float(best), best_i
+                best_ok = c.distance is None or c.distance <= self.cfg.confirm_distance
+        return best_ok and best >= self.cfg.identify_threshold, float(best), best_i
 
     # -- kit: choices ---------------------------------------------------------------------
     def rng(self, *keys: Any) -> np.random.Generator:

@@ -24,7 +24,7 @@ def write_view(path: Path, obs, query, answer) -> None:
              f"chosen: {answer.action.value} ({answer.source})"]
     scale = max(0.35, img.shape[1] / 900)
     for i, t in enumerate(lines):
-        y = int((i + 1) * 22 * scale) + 2
+        y = int((i + 1) * 34 * scale) + 2
         cv2.putText(img, t, (4, y), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3)
         cv2.putText(img, t, (4, y), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1)
     write_png(path, img)

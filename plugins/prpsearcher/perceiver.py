@@ -31,11 +31,11 @@ class PerceiverConfig:
     cell_z: Optional[float] = None  # semantic cell height; None: the scene's z_interval_s
     map_margin: float = 20.0  # metres the maps extend past the flight bounds (targets stand near the edge)
     depth_stride: int = 2  # back-project every n-th pixel into the semantic map
-    count_background: bool = True  # undetected pixels vote too (False: argmax over E_s only, paper eq. 5 literally)
+    count_background: bool = False  # False: argmax over E_s only (paper eq. 5); True: undetected pixels vote too
     occupancy_cell: float = 2.0  # occupancy voxel size, metres
     occupancy_stride: int = 4  # pixels per occupied-hit sample
     free_stride: int = 16  # pixels per free-space ray
-    max_candidates: int = 8  # candidate regions passed to the planning query (largest first)
+    max_candidates: int = 8  # candidate regions passed to the planning query (most attractive, then largest)
 
 
 class PRPPerceiver(Perceiver):
@@ -94,15 +94,17 @@ class PRPPerceiver(Perceiver):
         with timed(memory, "occupancy_update"):
             memory.occupancy.update(obs)
         memory.detections = det
-        memory.candidates = self._candidates(obs, det)
+        memory.candidates = self._candidates(obs, det, getattr(memory, "attraction", {}))
         memory.points = pts
 
-    def _candidates(self, obs: Observation, det) -> list[Candidate]:
+    def _candidates(self, obs: Observation, det, attraction: dict) -> list[Candidate]:
+        """Detections as candidate regions: most attractive label first, then largest."""
         if len(det) == 0:
             return []
         areas = det.masks.reshape(len(det), -1).sum(axis=1)
+        attr = np.array([attraction.get(lbl, 0.0) for lbl in det.labels])
         out = []
-        for i in np.argsort(-areas)[: self.cfg.max_candidates]:
+        for i in np.lexsort((-areas, -attr))[: self.cfg.max_candidates]:
             d = obs.depth[det.masks[i]]
             d = d[d < obs.max_depth - 1e-3]
             out.append(Candidate(tuple(float(v) for v in det.boxes[i]), det.labels[i], float(det.scores[i]),

@@ -1,0 +1,103 @@
+"""The offline reasoner: the answer_offline protocol, commonsense attraction, OpenCV identification."""
+from collections import Counter
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+import pytest
+
+from avos_core.errors import AvosError
+from avos_core.queries import (Advice, AttractionQuery, Candidate, PlanningQuery, Query, RelatedSemanticsQuery,
+                               TargetIdentificationQuery)
+from avos_core.types import Action
+from plugins.offline_llm import OfflineConfig, OfflineLLM
+
+
+def scene_with(colour, box=(40, 30, 80, 70), size=(120, 160)):
+    img = np.full((*size, 3), 120, np.uint8)
+    img[:, :, 2] = 90
+    x0, y0, x1, y1 = box
+    img[y0:y1, x0:x1] = colour
+    mask = np.zeros(size, bool)
+    mask[y0:y1, x0:x1] = True
+    return img, mask
+
+
+@pytest.fixture
+def llm():
+    return OfflineLLM(OfflineConfig())
+
+
+def test_any_query_with_answer_offline_is_answered(llm):
+    @dataclass
+    class FrontierScore(Query):
+        kind: ClassVar[str] = "frontier_score"
+        labels: tuple
+
+        def answer_offline(self, kit):
+            return [kit.relatedness(lbl, "a red car", "vehicle") for lbl in self.labels]
+
+    c = Counter()
+    assert llm.ask(FrontierScore(("car", "tree")), c)[0] == 1.0
+    assert c["llm_calls"] == 1 and c["llm_calls_frontier_score"] == 1
+
+    class Opaque(Query):
+        kind = "opaque"
+
+    with pytest.raises(AvosError, match="answer_offline"):
+        llm.ask(Opaque(), Counter())
+
+
+def test_commonsense_attraction(llm):
+    text = "Black car parked next to the wall"
+    scores = llm.ask(AttractionQuery(("car", "building", "police car", "parking lot", "tree"), text, None, "vehicle"),
+                     Counter())
+    assert scores["car"] == 1.0
+    assert scores["building"] == pytest.approx(0.8)  # "next to the wall" makes the wall attractive
+    assert 0.5 < scores["police car"] < scores["building"]  # a look-alike: maybe the target from afar
+    assert scores["parking lot"] < 0.5 and scores["tree"] < scores["parking lot"]
+    related = llm.ask(RelatedSemanticsQuery(text, None, "vehicle"), Counter())
+    assert related[0] == "car" and "building" in related and 3 <= len(related) <= 10
+
+
+def test_appearance_separates_colours_and_identify_needs_size_and_distance(llm):
+    target, _ = scene_with((200, 30, 30))
+    red, mask = scene_with((200, 30, 30))
+    blue, _ = scene_with((30, 30, 200))
+    box = (40, 30, 80, 70)
+    assert llm.appearance(target, red, box, mask) > 0.6 > llm.appearance(target, blue, box, mask) + 0.3
+    near = Candidate(box, "car", 0.9, 8.0, mask)
+    assert llm.identify(target, red, "a red car", "vehicle", [near])[0]
+    assert not llm.identify(target, blue, "a red car", "vehicle", [near])[0]
+    far = Candidate(box, "car", 0.9, 90.0, mask)
+    assert not llm.identify(target, red, "a red car", "vehicle", [far])[0]  # a look-alike from afar is not confirmed
+    tiny = np.zeros_like(mask)
+    tiny[50, 50] = True
+    assert not llm.identify(target, red, "a red car", "vehicle", [Candidate((50, 50, 51, 51), "car", 0.9, 8.0, tiny)])[0]
+    assert not llm.identify(target, red, "a red car", "vehicle", [Candidate(box, "tree", 0.9, 8.0, mask)])[0]
+    q = TargetIdentificationQuery("a red car", red, target, "vehicle", [near])
+    assert llm.ask(q, Counter()).identified
+
+
+def test_planning_follows_the_appendix_rule_deterministically(llm):
+    view, _ = scene_with((30, 30, 200))
+    feasible = (Action.GO_FORWARD, Action.TURN_LEFT, Action.GO_UP)
+
+    def q(p, explore, step):
+        return PlanningQuery("a red car", view, feasible, view, "vehicle", Advice(Action.GO_UP, p),
+                             Advice(Action.TURN_LEFT, 0.2) if explore else None, [], "stop", "t1", step)
+
+    assert all(llm.ask(q(1.0, True, s), Counter()).action is Action.GO_UP for s in range(10))
+    assert all(llm.ask(q(0.0, True, s), Counter()).action is Action.TURN_LEFT for s in range(10))
+    assert all(llm.ask(q(0.0, False, s), Counter()).action is Action.GO_FORWARD for s in range(10))
+    picks = [llm.ask(q(0.5, True, s), Counter()).source for s in range(200)]
+    assert 60 < picks.count("exploitation") < 140
+    again = [llm.ask(q(0.5, True, s), Counter()).source for s in range(200)]
+    assert picks == again
+    other = OfflineLLM(OfflineConfig(seed=1))
+    assert [other.ask(q(0.5, True, s), Counter()).source for s in range(200)] != picks
+
+
+def test_bad_offline_config_is_one_line(llm):
+    with pytest.raises(AvosError, match="default_action"):
+        OfflineLLM(OfflineConfig(default_action="dance"))

@@ -1,0 +1,130 @@
+"""PRPSearcher on the boxes world: the gt segmenter's noise model, the stages, IPT, ablations, dumps."""
+import json
+from collections import Counter
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import avos_testkit
+from avos_core import plugins
+from avos_core.errors import AvosError
+from avos_core.runner import Worker, run_episode
+from avos_core.tasks import load_task_file
+from avos_core.types import Pose, Task
+from plugins.gt_segmenter import GtConfig, GtSegmenter
+
+SCENE = avos_testkit.SceneInfo("b1", -50, 50, -50, 50, 1, 30, step_x=10, step_z=5)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def testkit():
+    plugins.load_plugins()
+    if "testkit" not in {i.name for i in plugins.plugins()}:
+        plugins.register_plugin(avos_testkit, "testkit")
+
+
+def red_car_tasks(tmp_path: Path) -> Path:
+    """Boxes tasks whose target image shows the red car (the testkit's default image is grey)."""
+    path = avos_testkit.write_task_file(tmp_path / "tasks", 3)
+    img = np.full((96, 128, 3), 90, np.uint8)
+    img[30:66, 40:88] = (30, 30, 200)  # BGR red, as cv2 writes it
+    cv2.imwrite(str(path.parent / "target.png"), img)
+    tasks = json.loads(path.read_text())
+    for t in tasks:
+        t["initial_pos"] = [0, -10, 6, -20, 0, 90]
+    path.write_text(json.dumps(tasks))
+    return path
+
+
+def worker(tasks: Path, monkeypatch, *overrides: str) -> Worker:
+    from hydra import compose, initialize_config_dir
+
+    from avos_core.cli import CONF_DIR
+
+    monkeypatch.setenv("AVOS_TEST_TASKS", str(tasks))
+    with initialize_config_dir(version_base=None, config_dir=str(CONF_DIR)):
+        cfg = compose(config_name="config", overrides=["simulator=boxes", "dataset=boxes_tasks", "agent=prpsearcher",
+                                                       "simulator.width=320", "simulator.height=240", *overrides])
+    return Worker.create(cfg, None)
+
+
+def run(tasks: Path, monkeypatch, *overrides: str, n: int = 1, dump=None):
+    w = worker(tasks, monkeypatch, *overrides)
+    sim, agent = w.slots[0]
+    out = [run_episode(t, sim, agent, w.rc, dump) for t in load_task_file(tasks).tasks[:n]]
+    w.close()
+    return out
+
+
+def boxes_obs(pose: Pose, w: int = 320, h: int = 240):
+    sim = avos_testkit.BoxesSim(avos_testkit.BoxesConfig(width=w, height=h))
+    return sim.reset(Task("t", SCENE, "easy", "", "x", (12, 31, 1), pose))
+
+
+def test_gt_segmenter_keeps_prompted_classes_only():
+    seg = GtSegmenter(GtConfig(miss_near=0, miss_far=0, confusion_far=0))
+    obs = boxes_obs(Pose(0, 10, 6, 90, -20))
+    det = seg.segment(obs, ["parked car"])
+    assert det.labels == ["parked car"] and det.masks.shape[0] == 1
+    assert np.array_equal(det.masks[0], obs.segmentation.instance == 3)
+    x0, y0, x1, y1 = det.boxes[0]
+    ys, xs = np.nonzero(det.masks[0])
+    assert (x0, y0, x1, y1) == (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)
+    assert seg.segment(obs, ["tree"]).labels == []
+    assert len(seg.segment(obs, ["vehicle"])) == 1  # a category word names its classes
+    assert "car" in seg.vocabulary() and "ground" not in seg.vocabulary()
+
+
+def test_gt_noise_grows_with_distance_and_is_deterministic():
+    seg = GtSegmenter(GtConfig(seed=3, min_pixels=1, near_distance=10, far_distance=60, miss_near=0.0, miss_far=0.9))
+    near = [boxes_obs(Pose(12 + dx, 20, 5, 90, -20), 160, 120) for dx in np.linspace(-3, 3, 25)]
+    far = [boxes_obs(Pose(12 + dx, -25, 12, 90, -10), 160, 120) for dx in np.linspace(-3, 3, 25)]
+    hit_near = sum(len(seg.segment(o, ["car"])) for o in near)
+    hit_far = sum(len(seg.segment(o, ["car"])) for o in far)
+    assert hit_near >= 22 and hit_far <= 10
+    assert [len(seg.segment(o, ["car"])) for o in far] == [len(seg.segment(o, ["car"])) for o in far]
+    with pytest.raises(AvosError, match="miss_far"):
+        GtSegmenter(GtConfig(miss_far=1.5))
+
+
+def test_gt_confuses_look_alikes_far_away_only():
+    def seg(conf):
+        return GtSegmenter(GtConfig(min_pixels=1, miss_near=0, miss_far=0, confusion_near=0, confusion_far=conf,
+                                    near_distance=5, far_distance=20, look_alikes=[["car", "building"]]))
+
+    far = boxes_obs(Pose(12, -30, 8, 90, -10))  # the car is ~60 m away
+    assert seg(0.0).segment(far, ["building"]).labels == ["building", "building"]
+    # an unprompted look-alike far away comes back under the prompted label
+    assert seg(1.0).segment(far, ["building"]).labels == ["building"] * 3
+    near = boxes_obs(Pose(12, 22, 4, 90, -20))  # a few metres from the car
+    assert "car" in seg(1.0).segment(near, ["car"]).labels
+
+
+def test_prpsearcher_finds_the_red_car_and_stops(tmp_path, monkeypatch):
+    (res,) = run(red_car_tasks(tmp_path), monkeypatch, dump=tmp_path / "dump")
+    assert res.error is None
+    assert res.stopped and res.success, res.trace
+    assert res.counters["llm_calls_related_semantics"] == 1 and res.counters["llm_calls_attraction"] == 1
+    d = tmp_path / "dump" / "episode_1"
+    for name in ("cognitive_topdown.png", "uncertainty_topdown.png", "semantic_map.ply", "view_00.png"):
+        assert (d / name).is_file(), name
+
+
+def test_theta_controls_exploration_advice(tmp_path, monkeypatch):
+    tasks = red_car_tasks(tmp_path)
+    never = run(tasks, monkeypatch, "agent.planner.theta=1.0")[0]
+    always = run(tasks, monkeypatch, "agent.planner.theta=0")[0]
+    off = run(tasks, monkeypatch, "agent=prpsearcher_wo_exploration", "agent.planner.theta=0")[0]
+    assert never.counters["N_theta"] == 0 and off.counters["N_theta"] == 0
+    assert always.counters["N_theta"] == always.steps
+    no_exploit = run(tasks, monkeypatch, "agent=prpsearcher_wo_exploitation")[0]
+    assert no_exploit.counters.get("exploitation_advice", 0) == 0
+
+
+def test_bad_planner_options_fail_on_one_line(tmp_path, monkeypatch):
+    with pytest.raises(AvosError, match="attenuation"):
+        worker(red_car_tasks(tmp_path), monkeypatch, "agent.planner.attenuation=sideways")
+    with pytest.raises(AvosError, match="prompt_mode"):
+        worker(red_car_tasks(tmp_path), monkeypatch, "agent.perceiver.prompt_mode=guess")
