@@ -287,3 +287,26 @@ def test_one_client_serves_many_threads(prompts, tmp_path, monkeypatch):
     assert llm.totals["requests"] == len(words)
     assert llm.totals["prompt_tokens"] == sum(c["llm_prompt_tokens"] for c in counters)
     assert wall < 0.3 * len(words) / 2, f"requests did not overlap ({wall:.2f}s)"
+
+
+def test_server_without_key_never_gets_the_openai_key(prompts, tmp_path, monkeypatch):
+    monkeypatch.setenv("OPENAI_API_KEY", KEY)
+    with OpenAIServer(lambda body: "<think>alpha? or beta...</think>\nBeta") as srv:
+        llm = make(srv, prompts, tmp_path, monkeypatch, api_key_env="")
+        assert llm.ask(EchoQuery("beta"), Counter()) == "beta"  # the reasoning block is not parsed
+        assert KEY not in json.dumps(srv.requests[0].headers) and srv.requests[0].headers["authorization"] != ""
+
+
+def test_retry_after_formats():
+    import email.utils
+
+    from plugins.litellm_llm.client import _retry_after
+
+    def exc(headers):
+        return type("E", (Exception,), {"response": type("R", (), {"headers": headers})()})()
+
+    assert _retry_after(exc({"retry-after": "3"})) == 3.0
+    assert _retry_after(exc({"retry-after-ms": "250", "retry-after": "9"})) == 0.25
+    when = email.utils.formatdate(time.time() + 30, usegmt=True)
+    assert 25 <= _retry_after(exc({"retry-after": when})) <= 31
+    assert _retry_after(exc({})) is None and _retry_after(Exception()) is None
