@@ -49,9 +49,9 @@ class OccupancyMap:
         hit = np.isfinite(d) & (d > 0) & (d < obs.max_depth - 1e-3)
         pts = (rays[hit] * d[hit, None]) @ R.T + pos
         idx = self.grid.index(pts)
-        flat = np.unique(self.grid.flat(idx[self.grid.inside(idx)]))
+        flat = self.grid.flat(idx[self.grid.inside(idx)])
         if len(flat):
-            newly = flat[self.state[flat] != OCCUPIED]
+            newly = np.unique(flat[self.state[flat] != OCCUPIED])
             self.state[newly] = OCCUPIED
             if len(newly):
                 self._occupied = np.union1d(self._occupied, newly)
@@ -67,8 +67,8 @@ class OccupancyMap:
         d = np.where(sky, min(self.free_range, obs.max_depth), np.minimum(d, self.free_range))
         norm = np.linalg.norm(rays, axis=1)
         length = d * norm                          # metric length of each ray
-        step = 0.5 * float(self.grid.cell.min())
-        stop = length - np.where(sky, 0.0, step)   # stop half a cell short of the surface
+        step = 0.75 * float(self.grid.cell.min())
+        stop = length - np.where(sky, 0.0, 0.5 * float(self.grid.cell.min()))  # half a cell short of the surface
         n = int(np.ceil(max(float(stop.max(initial=0.0)), 0.0) / step))
         if n == 0:
             return
@@ -78,9 +78,8 @@ class OccupancyMap:
         ray_i, samp_i = np.nonzero(ok)
         pts = pos + wdir[ray_i] * m[samp_i, None]
         idx = self.grid.index(pts)
-        flat = np.unique(self.grid.flat(idx[self.grid.inside(idx)]))
-        flat = flat[self.state[flat] == UNKNOWN]
-        self.state[flat] = FREE
+        flat = self.grid.flat(idx[self.grid.inside(idx)])
+        self.state[flat[self.state[flat] == UNKNOWN]] = FREE
 
     def occupied_flat(self) -> np.ndarray:
         return self._occupied

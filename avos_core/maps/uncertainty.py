@@ -47,17 +47,18 @@ class UncertaintyMap:
         rel = np.asarray(cam, np.float64) - self.grid.center(flat)
         return rel @ FACE_NORMALS.T > 0
 
-    def _delta(self, flat: np.ndarray, cam: np.ndarray) -> np.ndarray:
-        c = self.grid.center(flat)
+    def _delta(self, flat: np.ndarray, cam: np.ndarray, centers: np.ndarray | None = None) -> np.ndarray:
+        c = self.grid.center(flat) if centers is None else centers
         rel = np.asarray(cam, np.float64) - c
         face = (rel @ FACE_NORMALS.T) > 0
         f = self.factor(np.linalg.norm(rel, axis=1))[:, None]
         return self.values[flat] * (1.0 - f) * face
 
-    def reduction(self, flat: np.ndarray, cam: np.ndarray) -> float:
+    def reduction(self, flat: np.ndarray, cam: np.ndarray, centers: np.ndarray | None = None) -> float:
+        """`centers` (the cells' centres) may be passed when the caller already has them."""
         if len(flat) == 0:
             return 0.0
-        return float(self._delta(flat, cam).sum())
+        return float(self._delta(flat, cam, centers).sum())
 
     def observe(self, flat: np.ndarray, cam: np.ndarray) -> float:
         if len(flat) == 0:

@@ -5,7 +5,7 @@ prompt, through a noise model in which detection gets worse with distance:
 
 - an instance is missed with probability p_miss(d) (and always when smaller than
   `min_pixels`), rising linearly from `miss_near` at `near_distance` to `miss_far` at
-  `far_distance` (d = the instance's median depth);
+  `far_distance` (d = the mean depth of the instance's pixels);
 - an instance is labelled as a prompted look-alike class (car <-> police car <-> jeep <-> truck,
   sign <-> signboard <-> billboard <-> poster, ...) with probability p_confuse(d), rising the
   same way from `confusion_near` to `confusion_far`; this is how an unprompted truck far away
@@ -111,14 +111,13 @@ class GtSegmenter(Segmenter):
         return near + (far - near) * t
 
     def _uniforms(self, ids: np.ndarray, obs: Observation) -> np.ndarray:
+        """Three uniforms per instance from a per-view stream indexed by instance id, so an
+        instance's draws do not depend on which other instances are in view."""
         p = obs.pose
         key = f"{self.cfg.seed}:{round(p.x, 1)}:{round(p.y, 1)}:{round(p.z, 1)}:{round(p.yaw)}:{round(p.pitch)}"
         seed = int.from_bytes(hashlib.sha256(key.encode()).digest()[:8], "little")
-        # one stream per view, indexed by instance id, so an instance's draws do not depend on which others are seen
-        out = np.empty((len(ids), 3))
-        for n, i in enumerate(ids):
-            out[n] = np.random.default_rng([seed, int(i) & 0xFFFFFFFF]).random(3)
-        return out
+        table = np.random.default_rng(seed).random((int(ids.max()) + 1, 3))
+        return table[ids]
 
     def segment(self, obs: Observation, prompts: Sequence[str]) -> Detections:
         h, w = obs.depth.shape
@@ -135,17 +134,21 @@ class GtSegmenter(Segmenter):
                 prompt_of.setdefault(c, pr)
         if not prompt_of:
             return Detections.empty(h, w)
-        inst = seg.instance.reshape(-1)
+        inst = seg.instance.reshape(-1).astype(np.int64)
         valid = inst >= 0
-        ids, first, counts = np.unique(inst[valid], return_index=True, return_counts=True)
+        # bincount over instance ids (small non-negative ints) is much cheaper than a sort
+        counts_all = np.bincount(inst[valid], minlength=1)
+        ids = np.flatnonzero(counts_all)
         if len(ids) == 0:
             return Detections.empty(h, w)
-        sem = seg.semantic.reshape(-1)[np.flatnonzero(valid)[first]]
-        depth = obs.depth.reshape(-1)[valid].astype(np.float64)
-        order = np.argsort(inst[valid], kind="stable")
-        sorted_depth = depth[order]
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        med = np.array([np.median(sorted_depth[s:s + n]) for s, n in zip(starts, counts)])
+        counts = counts_all[ids]
+        depth = obs.depth.reshape(-1).astype(np.float64)
+        depth_sum = np.bincount(inst[valid], weights=depth[valid], minlength=len(counts_all))
+        med = depth_sum[ids] / counts  # mean depth of the instance's pixels
+        first = np.full(len(counts_all), -1, np.int64)
+        pix = np.flatnonzero(valid)
+        first[inst[pix[::-1]]] = pix[::-1]  # any pixel of each instance gives its class
+        sem = seg.semantic.reshape(-1)[first[ids]]
         u = self._uniforms(ids, obs)
         p_miss = self._ramp(med, self.cfg.miss_near, self.cfg.miss_far)
         p_conf = self._ramp(med, self.cfg.confusion_near, self.cfg.confusion_far)
@@ -167,10 +170,9 @@ class GtSegmenter(Segmenter):
             return Detections.empty(h, w)
         sel = ids[keep]
         masks = seg.instance[None, :, :] == sel[:, None, None]
-        boxes = np.zeros((len(sel), 4))
-        for j, m in enumerate(masks):
-            ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
-            boxes[j] = (xs[0], ys[0], xs[-1] + 1, ys[-1] + 1)
+        rows, cols = masks.any(axis=2), masks.any(axis=1)
+        boxes = np.stack([cols.argmax(1), rows.argmax(1), w - cols[:, ::-1].argmax(1), h - rows[:, ::-1].argmax(1)],
+                         axis=1).astype(np.float64)
         scores = np.clip(1.0 - 0.5 * p_miss[keep] - 0.3 * p_conf[keep], 0.05, 1.0)
         return Detections(masks, boxes, labels, scores)
 

@@ -207,6 +207,8 @@ class OfflineLLM(LLM):
         if t_hist is None or c_hist is None:
             return 0.0
         colour = float(np.minimum(t_hist, c_hist).sum())
+        if colour < 0.5 * self.cfg.identify_threshold:
+            return colour  # local features cannot lift a clear colour mismatch over the threshold
         c_desc = self._orb_desc(image, mask)
         if t_desc is None or c_desc is None or len(t_desc) < 8 or len(c_desc) < 8:
             return colour
@@ -240,6 +242,8 @@ class OfflineLLM(LLM):
             size = min(1.0, area / (self.cfg.min_region_fraction * area_view))
             trust = 1.0 if c.distance is None or c.distance <= self.cfg.confirm_distance \
                 else self.cfg.confirm_distance / c.distance
+            if size * trust < self.cfg.identify_threshold and best >= size * trust:
+                continue  # cannot beat the best so far even with a perfect match
             conf = self.appearance(target_image, view, c.box, c.mask) * size * trust
             if conf > best:
                 best, best_i = conf, i

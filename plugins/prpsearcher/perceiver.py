@@ -30,7 +30,7 @@ class PerceiverConfig:
     cell_xy: Optional[float] = None  # semantic cell, metres; None: the scene's x_interval_s (1 m)
     cell_z: Optional[float] = None  # semantic cell height; None: the scene's z_interval_s
     map_margin: float = 20.0  # metres the maps extend past the flight bounds (targets stand near the edge)
-    depth_stride: int = 2  # back-project every n-th pixel into the semantic map
+    depth_stride: int = 4  # back-project every n-th pixel into the semantic map
     count_background: bool = False  # False: argmax over E_s only (paper eq. 5); True: undetected pixels vote too
     occupancy_cell: float = 2.0  # occupancy voxel size, metres
     occupancy_stride: int = 4  # pixels per occupied-hit sample
@@ -87,10 +87,12 @@ class PRPPerceiver(Perceiver):
         with timed(memory, "semantic_update"):
             sem = memory.semantic
             index = [sem.add_class(lbl) for lbl in det.labels]
-            label_img = np.full(obs.depth.size, -1, np.int64)
-            for m in np.argsort(det.scores, kind="stable"):  # higher scores overwrite lower ones
-                label_img[det.masks[m].reshape(-1)] = index[m]
-            sem.update(pts, label_img[flat_px])
+            labels = np.full(len(flat_px), -1, np.int64)
+            if len(det):
+                flat_masks = det.masks.reshape(len(det), -1)
+                for m in np.argsort(det.scores, kind="stable"):  # higher scores overwrite lower ones
+                    labels[flat_masks[m, flat_px]] = index[m]
+            sem.update(pts, labels)
         with timed(memory, "occupancy_update"):
             memory.occupancy.update(obs)
         memory.detections = det
@@ -105,7 +107,9 @@ class PRPPerceiver(Perceiver):
         attr = np.array([attraction.get(lbl, 0.0) for lbl in det.labels])
         out = []
         for i in np.lexsort((-areas, -attr))[: self.cfg.max_candidates]:
-            d = obs.depth[det.masks[i]]
+            d = obs.depth[::2, ::2][det.masks[i][::2, ::2]]
+            if len(d) == 0:
+                d = obs.depth[det.masks[i]]
             d = d[d < obs.max_depth - 1e-3]
             out.append(Candidate(tuple(float(v) for v in det.boxes[i]), det.labels[i], float(det.scores[i]),
                                  float(np.median(d)) if len(d) else None, det.masks[i]))

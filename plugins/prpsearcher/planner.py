@@ -31,13 +31,14 @@ class PlannerConfig:
     exploit_threshold: float = 0.5  # exploitation advice only when max(C) exceeds this
     dbscan_eps: float = 1.0  # DBSCAN radius in cells
     dbscan_min_samples: int = 3  # DBSCAN core size
+    max_cluster_cells: int = 3000  # above this many cells at max(C), DBSCAN runs on 2x, 4x, ... coarser voxels
     attenuation: str = "code"  # code: U *= 1 - exp(-alpha d / step_x) (released code); paper: U *= exp(-paper_alpha d)
     alpha: float = 0.15  # attenuation coefficient of the code formula (per step_x)
     paper_alpha: float = 0.015  # attenuation coefficient of the paper formula (per metre)
     uncertainty_cell_xy: Optional[float] = None  # uncertainty cell, metres; None: the scene's x_interval
     uncertainty_cell_z: Optional[float] = None  # uncertainty cell height; None: the scene's z_interval
     view_range: Optional[float] = None  # metres a view reaches; None: the observation's depth clip
-    predict_width: int = 64  # width of the predicted depth images for candidate moves
+    predict_width: int = 48  # width of the predicted depth images for candidate moves
     clearance: float = 2.0  # metres kept from known obstacles when checking a move
     fallback: str = "stop"  # answer after failed re-asks: stop (reference), exploitation, exploration, forward
     goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped
@@ -84,18 +85,21 @@ class PRPPlanner(Planner):
         vis = visible_in_observation(c, obs, 0.5 * float(np.linalg.norm(U.grid.cell)))
         U.observe(flat[vis], obs.pose.position)
 
-    def _reward(self, pose: Pose, obs: Observation, memory: Memory, occ: np.ndarray, intr) -> float:
+    def _reward(self, pose: Pose, obs: Observation, memory: Memory, flat: np.ndarray, centres: np.ndarray,
+                occ: np.ndarray, intr) -> float:
+        """Eq. 12 for a predicted pose: faces its predicted view would see, occluded only by known-occupied voxels."""
         U = memory.uncertainty
         rng = self._range(obs)
-        flat = U.grid.cells_within(pose.position, rng)
-        c = U.grid.center(flat)
+        near = np.sum((centres - pose.position) ** 2, axis=1) <= rng * rng
+        flat, c = flat[near], centres[near]
         u, v, z = project(c, pose, obs.intrinsics)
         inview = (z > 0.1) & (u >= 0) & (u < obs.intrinsics.width) & (v >= 0) & (v < obs.intrinsics.height)
         flat, c = flat[inview], c[inview]
-        near = occ[np.sum((occ - pose.position) ** 2, axis=1) <= rng * rng] if len(occ) else occ
-        depth = render_depth(near, float(memory.occupancy.grid.cell.max()), pose, intr, rng)
+        if len(flat) == 0:
+            return 0.0
+        depth = render_depth(occ, float(memory.occupancy.grid.cell.max()), pose, intr, rng, max_splat=3)
         vis = visible_in_depth(c, depth, intr, pose, rng, 0.5 * float(np.linalg.norm(U.grid.cell)))
-        return U.reduction(flat[vis], pose.position)
+        return U.reduction(flat[vis], pose.position, c[vis])
 
     # -- feasibility ------------------------------------------------------------------------
     @staticmethod
@@ -124,15 +128,23 @@ class PRPPlanner(Planner):
 
     # -- advice -----------------------------------------------------------------------------
     def _exploration(self, obs: Observation, memory: Memory, feasible: list[Action]) -> Optional[Advice]:
+        s, U = self.task.scene, memory.uncertainty
         intr = obs.intrinsics.scaled(self.cfg.predict_width,
                                      max(1, round(self.cfg.predict_width * obs.intrinsics.height / obs.intrinsics.width)))
+        # one sphere of cells (and of occluders) around the UAV serves every candidate pose
+        reach = self._range(obs) + max(s.step_x, s.step_z)
+        flat = U.grid.cells_within(obs.pose.position, reach)
+        flat = flat[U.values[flat].max(axis=1) > 1e-3]
+        centres = U.grid.center(flat)
         occ = memory.occupancy.occupied_centers()
+        if len(occ):
+            occ = occ[np.sum((occ - obs.pose.position) ** 2, axis=1) <= reach * reach]
         best, best_r = None, -1.0
         for a in feasible:
-            r = self._reward(predict(obs.pose, a, self.task.scene), obs, memory, occ, intr)
+            r = self._reward(predict(obs.pose, a, s), obs, memory, flat, centres, occ, intr)
             if r > best_r:
                 best, best_r = a, r
-        frac = best_r / memory.uncertainty.initial_total
+        frac = best_r / U.initial_total
         memory.last_reward_fraction = frac
         if best is None or frac <= self.cfg.theta:
             return None
@@ -144,12 +156,22 @@ class PRPPlanner(Planner):
         if top <= self.cfg.exploit_threshold or len(cells) == 0:
             memory.goal, memory.goal_steps = None, 0
             return None
-        idx = cog.grid.unflat(cells).astype(np.float64)
-        labels = DBSCAN(eps=self.cfg.dbscan_eps, min_samples=self.cfg.dbscan_min_samples).fit(idx).labels_ \
-            if len(idx) >= self.cfg.dbscan_min_samples else np.full(len(idx), -1)
+        idx = cog.grid.unflat(cells)
+        # many cells at the maximum (a whole building): cluster coarser voxels, weighted by
+        # how many fine cells they hold, so DBSCAN stays fast; eps stays "one (coarse) cell"
+        f = 1
+        while len(idx) > self.cfg.max_cluster_cells and len(np.unique(idx // f, axis=0)) > self.cfg.max_cluster_cells:
+            f *= 2
+        coarse, inverse, weight = np.unique(idx // f, axis=0, return_inverse=True, return_counts=True)
+        inverse = inverse.reshape(-1)
+        if int(weight.sum()) >= self.cfg.dbscan_min_samples:
+            labels = DBSCAN(eps=self.cfg.dbscan_eps, min_samples=self.cfg.dbscan_min_samples).fit(
+                coarse.astype(np.float64), sample_weight=weight).labels_
+        else:
+            labels = np.full(len(coarse), -1)
         if np.any(labels >= 0):
-            big = np.bincount(labels[labels >= 0]).argmax()
-            members = labels == big
+            big = np.bincount(labels[labels >= 0], weights=weight[labels >= 0]).argmax()
+            members = labels[inverse] == big
         else:
             members = np.ones(len(idx), bool)
         goal = cog.grid.center(cells[members]).mean(axis=0)
