@@ -131,3 +131,15 @@ def test_target_image_shows_the_object_up_close():
     pose = close_up_pose(city, shop.id)
     n = Renderer(city, Intrinsics().scaled(320, 240)).count_visible(pose, shop.id)
     assert 0.02 * 320 * 240 < n < 0.9 * 320 * 240  # the object is big in the frame, with context around
+
+
+def test_count_visible_matches_the_full_instance_image():
+    city = build_city("1", 0)
+    r = Renderer(city, SMALL)
+    pose = Pose(0, 0, 14, 60, -40)
+    inst = r.render(pose)[2]
+    ids, counts = np.unique(inst[inst >= 0], return_counts=True)
+    for oid, n in list(zip(ids, counts))[:25]:
+        assert r.count_visible(pose, int(oid)) == n
+    hidden = next(o.id for o in city.objects if o.id not in set(ids.tolist()))
+    assert r.count_visible(pose, hidden) == 0

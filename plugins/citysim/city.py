@@ -217,14 +217,14 @@ class CityBuilder:
         r = self.rng
         a = self.atlas
         self.tex = {
-            "paving": a.add(T.paving(r)), "plaza": a.add(T.paving(r, (196, 186, 170))), "kerb": a.solid((150, 150, 146)),
-            "grass": a.add(T.grass(r)), "bay": a.add(T.parking_bay(r)), "lot": a.add(T.asphalt(r, 16, 16)),
-            "asphalt": a.add(T.asphalt(r, 16, 16)), "crossing": a.add(T.crossing_tile(r)), "roof": a.add(T.roof(r)),
+            "paving": a.add(T.paving(r), repeat=True), "plaza": a.add(T.paving(r, (196, 186, 170)), repeat=True), "kerb": a.solid((150, 150, 146)),
+            "grass": a.add(T.grass(r), repeat=True), "bay": a.add(T.parking_bay(r), repeat=True), "lot": a.add(T.asphalt(r, 16, 16), repeat=True),
+            "asphalt": a.add(T.asphalt(r, 16, 16), repeat=True), "crossing": a.add(T.crossing_tile(r), repeat=True), "roof": a.add(T.roof(r), repeat=True),
             "leaves": [a.add(T.leaves(r, c)) for c in ((56, 110, 46), (72, 128, 52), (44, 92, 50), (96, 130, 60))],
             "bark": a.add(T.bark(r)), "metal": a.solid((90, 92, 96)), "dark": a.solid((28, 28, 30)),
             "glass": a.solid((60, 80, 92)), "white": a.solid(T.COLORS["white"]), "light": a.solid((250, 240, 200)),
         }
-        self.road_tex = {w: a.add(T.road_tile(r, w)) for w in (10.0, 14.0)}
+        self.road_tex = {w: a.add(T.road_tile(r, w), repeat=True) for w in (10.0, 14.0)}
 
     # --- bookkeeping ---------------------------------------------------------------------
 
@@ -448,8 +448,8 @@ class CityBuilder:
         wall_name, wall = WALLS[int(r.integers(len(WALLS)))]
         glass = GLASS[int(r.integers(len(GLASS)))]
         kind = int(r.integers(3))
-        up = self.atlas.add(T.facade_tile(r, wall, glass, kind=kind))
-        ground_tex = self.atlas.add(T.ground_wall_tile(r, wall))
+        up = self.atlas.add(T.facade_tile(r, wall, glass, kind=kind), repeat=True)
+        ground_tex = self.atlas.add(T.ground_wall_tile(r, wall), repeat=True)
         commercial = r.random() < 0.75
         named = floors >= 5 and r.random() < 0.35
         name = None

@@ -46,6 +46,9 @@ class MeshBuilder:
         normal = normal / nn
         nu = max(1, int(np.ceil(np.linalg.norm(u) / MAX_EDGE)))
         nv = max(1, int(np.ceil(np.linalg.norm(v) / MAX_EDGE)))
+        for r_, n_ in zip(rep, (tex.w, tex.h)):
+            if abs(r_ - 1.0) > 1e-9 and n_ & (n_ - 1):
+                raise ValueError(f"a repeated tile needs power-of-two sides (Atlas.add(..., repeat=True)), got {tex}")
         su, sv = rep[0] * tex.w, rep[1] * tex.h
         gu = np.linspace(0.0, 1.0, nu + 1)
         gv = np.linspace(0.0, 1.0, nv + 1)

@@ -22,8 +22,9 @@ SUN = np.array([math.cos(math.radians(50)) * math.cos(math.radians(-60)),
 AMBIENT, DIFFUSE = 0.5, 0.6
 SKY_TOP = np.array([96, 150, 215], np.float32)
 SKY_HORIZON = np.array([196, 214, 230], np.float32)
-HAZE_M = 900.0  # distance at which surfaces are 1/e toward the horizon colour
+HAZE_M = 700.0  # distance beyond HAZE_NEAR at which surfaces are 1/e toward the horizon colour
 HORIZON16 = SKY_HORIZON.astype(np.uint16)
+HAZE_NEAR, HAZE_FAR = 60.0, 3999.0  # metres: no haze nearer than HAZE_NEAR; the table ends at HAZE_FAR
 GROUND_RGB = (84, 138, 62)  # the fields around the generated area
 
 
@@ -39,13 +40,18 @@ class _Tables:
         n = len(A)
         W = city.atlas.shape[1]
         self.n, self.atlas_w = n, W
-        tex = np.zeros((n + 1, 8), np.float32)
-        tex[:n, 0:6] = A[:, 0:6]
-        tex[:n, 6:8] = np.maximum(A[:, 8:10], 1.0)
-        tex[n, 6:8] = 1.0
-        self.tex = tex
-        self.origin = np.zeros(n + 1, np.int32)  # flat atlas index of the tile's top-left pixel
-        self.origin[:n] = A[:, 7].astype(np.int32) * W + A[:, 6].astype(np.int32)
+        # one row per triangle: the affine barycentric -> tile-pixel map (6 floats), then two int32
+        # stored in float32 slots: the flat atlas index of the tile's corner, and the wrap masks
+        # (tile side - 1 for power-of-two tiles, 0xFFFF = no wrap needed) packed as low | high << 16
+        tab = np.zeros((n + 1, 8), np.float32)
+        tab[:n, 0:6] = A[:, 0:6]
+        ti = tab.view(np.int32)
+        tw, th = A[:, 8].astype(np.int64), A[:, 9].astype(np.int64)
+        ti[:n, 6] = A[:, 7].astype(np.int32) * W + A[:, 6].astype(np.int32)
+        mw = np.where(tw & (tw - 1) == 0, tw - 1, 0xFFFF)
+        mh = np.where(th & (th - 1) == 0, th - 1, 0xFFFF)
+        ti[:n, 7] = (mw | (mh << 16)).astype(np.int32)
+        self.tab = tab
         shade = np.clip(AMBIENT + DIFFUSE * np.maximum(0.0, A[:, 10:13] @ SUN), 0.0, 1.15)
         self.shade = np.zeros(n + 1, np.uint16)  # fixed point, 256 = 1.0
         self.shade[:n] = np.round(shade * 256).astype(np.uint16)
@@ -59,8 +65,8 @@ class _Tables:
         g = np.array(GROUND_RGB, np.float32) * float(np.clip(AMBIENT + DIFFUSE * SUN[2], 0, 1.15))
         self.ground_rgb = g
         # haze weight by distance bucket (0.5 m), fixed point 0..256
-        d = np.arange(0, 4000, 0.5, dtype=np.float32)
-        self.haze = np.round((1.0 - np.exp(-d / HAZE_M)) * 256).astype(np.uint16)
+        d = np.arange(0, HAZE_FAR + 1.0, 0.5, dtype=np.float32)
+        self.haze = np.round((1.0 - np.exp(-np.maximum(d - HAZE_NEAR, 0.0) / HAZE_M)) * 256).astype(np.uint16)
 
 
 _TABLES: dict[int, _Tables] = {}
@@ -118,23 +124,35 @@ class Renderer:
         i, tb = self.intr, self.t
         ans, t, prim, ground = self._hits(pose)
         uv = ans["primitive_uvs"].numpy()
-        m = tb.tex[prim]
+        m = tb.tab[prim]
+        mi = m.view(np.int32)
         b1, b2 = uv[:, 0], uv[:, 1]
-        s = m[:, 0] + b1 * m[:, 1] + b2 * m[:, 2]
-        q = m[:, 3] + b1 * m[:, 4] + b2 * m[:, 5]
-        idx = tb.origin[prim] + np.fmod(q, m[:, 7]).astype(np.int32) * tb.atlas_w + np.fmod(s, m[:, 6]).astype(np.int32)
-        col = tb.atlas_flat[idx].astype(np.uint16)
+        s = (m[:, 0] + b1 * m[:, 1] + b2 * m[:, 2]).astype(np.int32)  # >= 0, so truncation is floor
+        q = (m[:, 3] + b1 * m[:, 4] + b2 * m[:, 5]).astype(np.int32)
+        masks = mi[:, 7]
+        s &= masks & 0xFFFF
+        q &= masks >> 16
+        q *= tb.atlas_w
+        q += s
+        q += mi[:, 6]
+        col = tb.atlas_flat[q].astype(np.uint16)
         col *= tb.shade[prim][:, None]
         col >>= 8
         miss = np.flatnonzero(prim == tb.n)
         if len(ground):
             col[ground] = tb.ground_rgb.astype(np.uint16)
         if self.haze:
-            dist = t * self.ray_norm
-            np.minimum(dist, 3999.0, out=dist, where=np.isfinite(dist))
-            dist[~np.isfinite(dist)] = 0.0
-            f = tb.haze[(dist * 2.0).astype(np.int32)][:, None]
-            col = (col * (256 - f) + HORIZON16 * f) >> 8
+            # haze starts at HAZE_NEAR: close views skip it, far ones blend the whole frame at once
+            d2 = np.minimum(t * self.ray_norm, HAZE_FAR)
+            far = np.flatnonzero(d2 > HAZE_NEAR)
+            if 0 < len(far) < len(d2) // 3:
+                f = tb.haze[(d2[far] * 2.0).astype(np.int32)][:, None]
+                col[far] = (col[far] * (256 - f) + HORIZON16 * f) >> 8
+            elif len(far):
+                f = tb.haze[(d2 * 2.0).astype(np.int32)][:, None]
+                col *= 256 - f
+                col += HORIZON16 * f
+                col >>= 8
         np.minimum(col, 255, out=col)
         rgb = col.astype(np.uint8)
         sky = np.setdiff1d(miss, ground, assume_unique=True)
@@ -158,8 +176,45 @@ class Renderer:
         return inst.reshape(self.intr.height, self.intr.width)
 
     def count_visible(self, pose: Pose, object_id: int) -> int:
-        """Pixels of `object_id` that are the first hit of their ray (i.e. seen, unoccluded)."""
-        return int(np.count_nonzero(self.instance(pose) == int(object_id)))
+        """Pixels of `object_id` that are the first hit of their ray (i.e. seen, unoccluded).
+
+        Only the pixels inside the projection of the object's box can see it, so only those
+        rays are cast (all of them when the box straddles the camera plane).
+        """
+        import open3d as o3d
+
+        obj = self.city.object(object_id)
+        if obj.attrs.get("outskirts"):  # the analytic ground plane has no triangles to cast at
+            return int(np.count_nonzero(self.instance(pose) == obj.id))
+        pix = self._box_pixels(pose, obj)
+        if len(pix) == 0:
+            return 0
+        rays = np.empty((len(pix), 6), np.float32)
+        rays[:, 0:3] = pose.position.astype(np.float32)
+        np.matmul(self.cam_rays[pix], pose.rotation().astype(np.float32).T, out=rays[:, 3:6])
+        ans = self.city.raycasting_scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
+        prim = np.minimum(ans["primitive_ids"].numpy(), self.t.n)
+        return int(np.count_nonzero(self.t.inst[prim] == int(object_id)))
+
+    def _box_pixels(self, pose: Pose, obj) -> np.ndarray:
+        i = self.intr
+        lo, hi = np.asarray(obj.aabb_min, float), np.asarray(obj.aabb_max, float)
+        if not np.all(np.isfinite(lo)):
+            return np.arange(i.width * i.height)
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        cam = (corners - pose.position) @ pose.rotation()
+        if np.all(cam[:, 2] <= 1e-3):
+            return np.zeros(0, np.int64)
+        if np.any(cam[:, 2] <= 1e-3):
+            return np.arange(i.width * i.height)
+        u = i.fx * cam[:, 0] / cam[:, 2] + i.cx
+        v = i.fy * cam[:, 1] / cam[:, 2] + i.cy
+        u0, u1 = max(int(np.floor(u.min())) - 1, 0), min(int(np.ceil(u.max())) + 1, i.width)
+        v0, v1 = max(int(np.floor(v.min())) - 1, 0), min(int(np.ceil(v.max())) + 1, i.height)
+        if u0 >= u1 or v0 >= v1:
+            return np.zeros(0, np.int64)
+        vv, uu = np.mgrid[v0:v1, u0:u1]
+        return (vv * i.width + uu).reshape(-1)
 
 
 def look_at(eye, target) -> Pose:

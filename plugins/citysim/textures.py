@@ -41,7 +41,12 @@ class Atlas:
         self.shelf_y, self.shelf_h, self.cursor = 0, 0, 0
         self._solid: dict[tuple[int, int, int], Tex] = {}
 
-    def add(self, img: np.ndarray) -> Tex:
+    def add(self, img: np.ndarray, repeat: bool = False) -> Tex:
+        """Place `img`; a tile meant to repeat is resized to power-of-two sides, so the renderer
+        wraps texture coordinates with a bit mask instead of a float modulo."""
+        if repeat:
+            h, w = img.shape[:2]
+            img = cv2.resize(img, (pow2(w), pow2(h)), interpolation=cv2.INTER_NEAREST)
         h, w = img.shape[:2]
         if w > self.width:
             raise ValueError(f"texture {w} px wider than the atlas ({self.width})")
@@ -65,6 +70,14 @@ class Atlas:
     def finish(self) -> np.ndarray:
         used = self.shelf_y + self.shelf_h
         return np.ascontiguousarray(self.image[:max(used, 1)])
+
+
+def pow2(n: int) -> int:
+    return 1 << max(0, int(n - 1).bit_length())
+
+
+def is_pow2(n: int) -> bool:
+    return n > 0 and n & (n - 1) == 0
 
 
 def color(name_or_rgb) -> tuple[int, int, int]:
