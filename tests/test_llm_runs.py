@@ -136,7 +136,7 @@ def test_concurrency_changes_only_the_order(tmp_path, monkeypatch):
         assert ra["counters"]["llm_cost_usd"] == pytest.approx(rb["counters"]["llm_cost_usd"])
 
 
-def test_budget_stops_the_run_cleanly_and_resume_finishes(tmp_path, monkeypatch):
+def test_budget_stops_the_run_cleanly_and_resume_finishes(tmp_path, monkeypatch, capfd):
     tasks = avos_testkit.write_task_file(tmp_path / "tasks", 6)
     run = tmp_path / "run"
     with OpenAIServer(model_like_answer) as srv:
@@ -146,6 +146,7 @@ def test_budget_stops_the_run_cleanly_and_resume_finishes(tmp_path, monkeypatch)
         first = read_jsonl(run / "results.jsonl")
         assert 1 <= len(first) < 6 and not any(r["error"] for r in first)  # the interrupted episode is not recorded
         assert res["n_episodes"] == len(first)
+        assert capfd.readouterr().err.count("llm.max_calls=15 reached; stopping the run") == 1
         compose_run(base, run, monkeypatch, tasks)  # budget lifted: the run resumes
         after = read_jsonl(run / "results.jsonl")
         assert sorted(r["task_id"] for r in after) == [str(i) for i in range(1, 7)]

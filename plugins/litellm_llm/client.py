@@ -12,6 +12,7 @@ import logging
 import os
 import random
 import re
+import sys
 import threading
 import time
 from collections import Counter
@@ -115,6 +116,7 @@ class LiteLLM(LLM):
         self.params = {"temperature": cfg.temperature, "max_tokens": cfg.max_tokens, **cfg.extra}
         self._lock = threading.Lock()
         self.totals: Counter = Counter()  # run-wide (this worker): requests, cost_usd, tokens
+        self._budget_said = False
 
     # -- start-up ---------------------------------------------------------------------------
     def _key(self) -> str:
@@ -174,11 +176,19 @@ class LiteLLM(LLM):
         """Count one request against the run's limits, or stop the run when they are used up."""
         c = self.cfg
         with self._lock:
+            why = None
             if c.max_calls is not None and self.totals["requests"] >= c.max_calls:
-                raise BudgetExceeded(f"llm.max_calls={c.max_calls} reached")
-            if c.budget_usd is not None and self.totals["cost_usd"] >= c.budget_usd:
-                raise BudgetExceeded(f"llm.budget_usd={c.budget_usd} reached (spent {self.totals['cost_usd']:.4f} USD)")
-            self.totals["requests"] += 1
+                why = f"llm.max_calls={c.max_calls} reached"
+            elif c.budget_usd is not None and self.totals["cost_usd"] >= c.budget_usd:
+                why = f"llm.budget_usd={c.budget_usd} reached (spent {self.totals['cost_usd']:.4f} USD)"
+            if why is None:
+                self.totals["requests"] += 1
+                return
+            if not self._budget_said:  # the runner stops silently on BudgetExceeded: say why, once
+                self._budget_said = True
+                print(f"avos: {why}; stopping the run (finished episodes are kept, episodes in flight are "
+                      "not recorded)", file=sys.stderr)
+        raise BudgetExceeded(why)
 
     def _request(self, messages: list[dict[str, Any]], counters: Counter) -> tuple[str, dict[str, int], Optional[float]]:
         litellm = _litellm()
