@@ -167,7 +167,7 @@ class MatrixActionQuery(Query):
     target_text: str
     matrix: list[list[str]]
     legend: dict[str, str]  # code -> class name
-    landmarks: list[tuple[str, float, str]]  # (class, distance m, egocentric direction), nearest first
+    landmarks: list[tuple]  # (class, distance m, egocentric direction[, top height m]), nearest first
     cell_m: float
     actions: list[Action]  # the feasible actions
     altitude_m: float = 0.0
@@ -176,7 +176,8 @@ class MatrixActionQuery(Query):
     def variables(self) -> dict[str, str]:
         grid = "\n".join(" ".join(f"{c:>2}" for c in row) for row in self.matrix)
         legend = ", ".join(f"{k} = {v}" for k, v in self.legend.items()) or "(no landmarks mapped yet)"
-        marks = "\n".join(f"- {c}: {d:.0f} m {w}" for c, d, w in self.landmarks) or "- none"
+        marks = "\n".join(f"- {m[0]}: {m[1]:.0f} m {m[2]}" + (f", top at {m[3]:.0f} m" if len(m) > 3 else "")
+                          for m in self.landmarks) or "- none"
         return {"target_text": self.target_text, "matrix": grid, "legend": legend, "landmarks": marks,
                 "cell_m": f"{self.cell_m:g}", "size": f"{len(self.matrix)}x{len(self.matrix[0]) if self.matrix else 0}",
                 "actions": ", ".join(a.value for a in self.actions), "altitude": f"{self.altitude_m:.0f}",
@@ -203,17 +204,23 @@ class MatrixActionQuery(Query):
         """Step-by-step like the prompt asks: rate landmarks, head for the best one, else explore ahead."""
         thoughts = []
         best, best_score = None, 0.0
-        classes = sorted({c for c, _, _ in self.landmarks})
+        classes = sorted({m[0] for m in self.landmarks})
         rel = dict(zip(classes, _related(kit, classes, self.target_text, self.category)))
-        for c, d, w in self.landmarks:
+        for m in self.landmarks:
             # nearer landmarks win among equally related ones: the matrix is only a local window
-            s = rel.get(c, 0.0) / (1.0 + d / (10.0 * self.cell_m))
+            s = rel.get(m[0], 0.0) / (1.0 + m[1] / (10.0 * self.cell_m))
             if s > best_score:
-                best, best_score = (c, d, w), s
+                best, best_score = m, s
         if best is not None and rel.get(best[0], 0.0) >= 0.3:
-            c, d, w = best
+            c, d, w = best[:3]
+            top = best[3] if len(best) > 3 else None
             thoughts.append(f"The {c} {d:.0f} m {w} is the landmark most related to '{self.target_text}'.")
-            action = _action_for_direction(w, self.actions)
+            if d <= 2.0 * self.cell_m and top is not None and self.altitude_m - top > 2.0 * self.cell_m \
+                    and Action.GO_DOWN in self.actions:
+                thoughts.append(f"It is close but {self.altitude_m - top:.0f} m below me; descend.")
+                action = Action.GO_DOWN
+            else:
+                action = _action_for_direction(w, self.actions)
         else:
             thoughts.append("No mapped landmark relates to the target; explore new ground ahead.")
             action = _action_for_direction("ahead", self.actions)

@@ -153,9 +153,10 @@ def test_stmr_matrix_puts_a_landmark_where_it_is(tasks):
     code = next(k for k, v in legend.items() if v == "building")
     rows = [r for r in range(n) if code in grid[r]]
     assert rows and max(rows) < n // 2, "the building ahead must appear in rows ahead of the UAV"
-    d = next(dist for c, dist, w in marks if c == "building")
+    d = next(m[1] for m in marks if m[0] == "building")
+    assert next(m[3] for m in marks if m[0] == "building") == pytest.approx(20.0, abs=5.0)  # the box is 20 m tall
     assert 25.0 <= d <= 45.0
-    assert next(w for c, _, w in marks if c == "building").startswith("ahead")
+    assert next(m[2] for m in marks if m[0] == "building").startswith("ahead")
 
 
 def test_refused_move_is_not_repeated(tasks):

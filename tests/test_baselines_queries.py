@@ -85,6 +85,9 @@ def test_matrix_action_offline_heads_for_the_related_landmark():
     assert a.action is Action.TURN_LEFT and "car" in a.reasoning
     q.landmarks = [("tree", 5.0, "left")]
     assert q.answer_offline(FakeKit()).action is Action.GO_FORWARD  # nothing related: explore ahead
+    q.actions = q.actions + [Action.GO_DOWN]
+    q.altitude_m, q.landmarks = 40.0, [("car", 4.0, "ahead", 2.0)]
+    assert q.answer_offline(FakeKit()).action is Action.GO_DOWN  # right there but far below
 
 
 def test_view_value_parse():

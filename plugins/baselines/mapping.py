@@ -36,9 +36,10 @@ class CoarseMap:
         self.sem: Optional[SemanticMap] = None
         self.classes: list[str] = []
         self.all_centres = self.grid.center(np.arange(self.grid.n_cells))
-        # voxels the last view saw (not behind the measured depth) and the image column of each
+        # voxels the last view saw (not behind the measured depth) and the pixel column / row of each
         self.last_visible = np.zeros(0, np.int64)
         self.last_columns = np.zeros(0, np.int64)
+        self.last_rows = np.zeros(0, np.int64)
 
     @property
     def state(self) -> np.ndarray:
@@ -103,7 +104,7 @@ class CoarseMap:
         d = obs.depth[vi, ui]
         sky = ~np.isfinite(d) | (d >= obs.max_depth - 1e-3)
         seen = sky | (z[cand] <= d + 0.5 * float(self.cell.max()))
-        self.last_visible, self.last_columns = cand[seen], ui[seen]
+        self.last_visible, self.last_columns, self.last_rows = cand[seen], ui[seen], vi[seen]
 
 
 def semantic_prompts(mode: str, task: TaskView, segmenter, llm, counters: Counter) -> list[str]:

@@ -32,7 +32,7 @@ class STMRConfig(NavConfig):
 
     window: int = 20  # the label matrix is window x window cells around the UAV (STMR: about 20x20)
     cell: float = 0.0  # metres per matrix cell; 0: step_x / 2
-    max_landmarks: int = 10  # nearest landmark instances listed with distance and direction
+    max_landmarks: int = 10  # nearest landmark instances listed with distance, direction and top height
 
 
 class STMRPlanner(BaselinePlanner):
@@ -47,20 +47,21 @@ class STMRPlanner(BaselinePlanner):
             raise AvosError(f"invalid config agent.planner.window={self.cfg.window}; valid: 4 to 60")
 
     def top_down(self, memory: Memory) -> tuple[np.ndarray, np.ndarray]:
-        """Per map column: the label of the highest labelled voxel (-1 none) and whether it holds an obstacle."""
+        """Per map column: the label of the highest labelled voxel (-1 none), its top height, and the voxel states."""
         m = require_map(memory, "stmr")
         lab = m.labels().reshape(m.shape)
         has = lab >= 0
         k = m.shape[2] - 1 - np.argmax(has[:, :, ::-1], axis=2)
         top = np.take_along_axis(lab, k[..., None], axis=2)[..., 0]
         top = np.where(has.any(axis=2), top, -1)
-        return top, m.state.reshape(m.shape)
+        height = m.origin[2] + (k + 1) * m.cell[2]
+        return top, height, m.state.reshape(m.shape)
 
     def matrix(self, obs: Observation, memory: Memory):
         m = require_map(memory, "stmr")
         n = self.cfg.window
         cell = self.cfg.cell or self.scene.step_x / 2.0
-        top, state = self.top_down(memory)
+        top, height, state = self.top_down(memory)
         r, c = np.mgrid[0:n, 0:n]
         fwd = (n / 2.0 - r - 0.5) * cell
         left = (n / 2.0 - c - 0.5) * cell
@@ -69,6 +70,7 @@ class STMRPlanner(BaselinePlanner):
         flat, ok = m.index(pts.reshape(-1, 3))
         ijk = np.stack(np.unravel_index(flat, m.shape), axis=1)
         lab = np.where(ok, top[ijk[:, 0], ijk[:, 1]], -1)
+        tops = height[ijk[:, 0], ijk[:, 1]]
         occ = np.where(ok, state.reshape(-1)[flat] == 2, True)
         codes = np.where(lab >= 0, (lab + 1).astype(str), np.where(occ, "#", "."))
         codes = codes.reshape(n, n)
@@ -78,7 +80,7 @@ class STMRPlanner(BaselinePlanner):
         legend = {str(int(i) + 1): m.classes[int(i)] for i in used}
         # nearest landmark instance per class, with distance and direction
         sel = np.flatnonzero(lab >= 0)
-        marks: list[tuple[str, float, str]] = []
+        marks: list[tuple[str, float, str, float]] = []
         if len(sel):
             d = np.hypot(fwd.ravel()[sel], left.ravel()[sel])
             b = np.degrees(np.arctan2(left.ravel()[sel], fwd.ravel()[sel]))
@@ -90,7 +92,7 @@ class STMRPlanner(BaselinePlanner):
                 if cls in seen:
                     continue
                 seen.add(cls)
-                marks.append((cls, float(d[i]), str(names[i])))
+                marks.append((cls, float(d[i]), str(names[i]), float(tops[sel[i]])))
                 if len(marks) >= self.cfg.max_landmarks:
                     break
         return [list(row) for row in codes], legend, marks, cell

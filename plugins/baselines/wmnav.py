@@ -18,16 +18,23 @@ from avos_core.types import Action, Decision, Observation, TaskView
 from plugins.baselines.common import BaselinePlanner, NavConfig, require_map
 from plugins.baselines.identify import identify_target
 
-SECTOR_NAMES = {1: ["ahead"], 2: ["ahead-left", "ahead-right"], 3: ["ahead-left", "ahead", "ahead-right"],
+COLUMN_NAMES = {1: ["ahead"], 2: ["ahead-left", "ahead-right"], 3: ["ahead-left", "ahead", "ahead-right"],
                 4: ["far left", "ahead-left", "ahead-right", "far right"],
                 5: ["far left", "ahead-left", "ahead", "ahead-right", "far right"]}
+ROW_NAMES = {1: [""], 2: ["upper ", "lower "], 3: ["upper ", "middle ", "lower "]}
+
+
+def sector_names(columns: int, rows: int) -> list[str]:
+    """Sector names row by row from the top left, e.g. "upper ahead-left"."""
+    return [f"{r}{c}" for r in ROW_NAMES[rows] for c in COLUMN_NAMES[columns]]
 
 
 @dataclass
 class CuriosityConfig:
     """Options of the WMNav curiosity-map reasoner."""
 
-    sectors: int = 3  # the view is cut into this many vertical strips, each scored 0-10 (1 to 5)
+    sectors: int = 3  # the view is cut into this many columns (1 to 5)
+    rows: int = 2  # ... and this many rows (1 to 3); each sector is scored 0-10, rows let the map tell above from below
     init_value: float = 10.0  # curiosity of a voxel never scored (WMNav: high, so unseen space attracts)
 
 
@@ -39,8 +46,10 @@ class CuriosityReasoner(Reasoner):
 
     def __init__(self, cfg, llm=None, segmenter=None):
         super().__init__(cfg, llm, segmenter)
-        if cfg.sectors not in SECTOR_NAMES:
+        if cfg.sectors not in COLUMN_NAMES:
             raise AvosError(f"invalid config agent.reasoner.sectors={cfg.sectors}; valid: 1 to 5")
+        if cfg.rows not in ROW_NAMES:
+            raise AvosError(f"invalid config agent.reasoner.rows={cfg.rows}; valid: 1 to 3")
 
     def reset(self, task: TaskView, memory: Memory) -> None:
         self.task = task
@@ -51,26 +60,30 @@ class CuriosityReasoner(Reasoner):
         m = require_map(memory, "wmnav_curiosity")
         if memory.curiosity is None:
             memory.curiosity = ValueMap(m.shape, self.cfg.init_value)
-        w = obs.intrinsics.width
-        edges = np.linspace(0, w, self.cfg.sectors + 1).astype(int)
-        crops = [obs.rgb[:, edges[i]:edges[i + 1]] for i in range(self.cfg.sectors)]
+        w, h = obs.intrinsics.width, obs.intrinsics.height
+        nc, nr = self.cfg.sectors, self.cfg.rows
+        cols = np.linspace(0, w, nc + 1).astype(int)
+        rows = np.linspace(0, h, nr + 1).astype(int)
+        boxes = [(rows[r], rows[r + 1], cols[c], cols[c + 1]) for r in range(nr) for c in range(nc)]
+        crops = [obs.rgb[r0:r1, c0:c1] for r0, r1, c0, c1 in boxes]
         labels_img = getattr(memory, "labels_image", None)
         classes = getattr(m, "classes", [])
         labels = []
-        for i in range(self.cfg.sectors):
+        for r0, r1, c0, c1 in boxes:
             if labels_img is None or not classes:
                 labels.append([])
                 continue
-            ids = np.unique(labels_img[:, edges[i]:edges[i + 1]])
+            ids = np.unique(labels_img[r0:r1, c0:c1])
             labels.append([classes[j] for j in ids if j >= 0])
-        q = DirectionScoreQuery(self.task.target_text, self.target_image, obs.rgb, SECTOR_NAMES[self.cfg.sectors],
+        q = DirectionScoreQuery(self.task.target_text, self.target_image, obs.rgb, sector_names(nc, nr),
                                 crops, labels, self.task.category)
         scores = np.asarray(self.llm.ask(q, memory.counters), float)
         memory.sector_scores = scores
         memory.sector_labels = labels
         idx = m.last_visible
-        cols = m.last_columns
-        sector = np.clip(np.searchsorted(edges, cols, side="right") - 1, 0, self.cfg.sectors - 1)
+        ci = np.clip(np.searchsorted(cols, m.last_columns, side="right") - 1, 0, nc - 1)
+        ri = np.clip(np.searchsorted(rows, m.last_rows, side="right") - 1, 0, nr - 1)
+        sector = ri * nc + ci
         memory.curiosity.minimum(idx, scores[sector])
 
 
@@ -80,7 +93,7 @@ class WMNavConfig(NavConfig):
 
     radius: float = 0.0  # directions are valued over voxels within this distance (m); 0: 3 * step_x
     always_identify: bool = False  # ask the target-identification query every step, not only when the plan says visible
-    vertical: bool = False  # also value Go Up / Go Down (space above the forward camera is never scored, so off by default)
+    vertical: bool = True  # also value Go Up / Go Down from the voxels ahead above / below the UAV's level
 
 
 DIRECTIONS = ("ahead", "left", "right", "behind", "up", "down")
@@ -110,8 +123,11 @@ class WMNavPlanner(BaselinePlanner):
             sel = near & level & (diff <= 45.0) & (horiz > 0.5 * m.cell[0])
             out[d] = cur.mean_over(np.flatnonzero(sel), cur.value.max())
         if self.cfg.vertical:
-            above = near & (rel[:, 2] > 0.5 * self.scene.step_z)
-            below = near & (rel[:, 2] < -0.5 * self.scene.step_z)
+            # only the space ahead: the forward camera scores it, while the space straight above
+            # or below the UAV is never in view and would keep its initial curiosity for ever
+            ahead = np.abs((bearing + 180.0) % 360.0 - 180.0) <= 45.0
+            above = near & ahead & (rel[:, 2] > 0.5 * self.scene.step_z)
+            below = near & ahead & (rel[:, 2] < -0.5 * self.scene.step_z)
             out["up"] = cur.mean_over(np.flatnonzero(above), cur.value.max())
             out["down"] = cur.mean_over(np.flatnonzero(below), cur.value.max())
         return out
