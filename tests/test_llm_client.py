@@ -250,6 +250,9 @@ def test_start_up_and_template_errors_name_the_problem(prompts, tmp_path, monkey
         build("llm", OmegaConf.create(dict(node, cache="sometimes")), "llm")
     with pytest.raises(AvosError, match="api_key"):
         build("llm", OmegaConf.create(dict(node, extra={"api_key": "x"})), "llm")
+    monkeypatch.setenv("AVOS_UNSET_KEY_VAR", "sk-some-key")
+    with pytest.raises(AvosError, match="llm.model='opnai/gpt-4o': litellm does not know this provider"):
+        build("llm", OmegaConf.create(dict(node, model="opnai/gpt-4o")), "llm").check_ready()
     with word_server() as srv:
         llm = make(srv, prompts, tmp_path, monkeypatch)
 

@@ -132,6 +132,13 @@ class LiteLLM(LLM):
         if c.cache == "replay" and not self.cache.dir.is_dir():
             raise AvosError(f"llm.cache=replay but the cache {self.cache.dir} does not exist "
                             "(run once with llm.cache=on, or point llm.cache_dir at the cache)")
+        if c.cache != "replay":  # a replay never reaches litellm: do not pay its import
+            try:
+                _litellm().get_llm_provider(c.model, api_base=c.api_base)
+            except Exception:
+                raise AvosError(f"llm.model={c.model!r}: litellm does not know this provider; write provider/model, "
+                                "e.g. openai/gpt-4o, dashscope/qwen-vl-max, ollama/llava, openai/<name> for an "
+                                "OpenAI-compatible server (https://docs.litellm.ai/docs/providers)") from None
         if c.budget_usd is not None and (c.input_cost_per_token is None or c.output_cost_per_token is None):
             try:
                 _litellm().get_model_info(c.model)
