@@ -45,4 +45,4 @@ def read_jsonl(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
-BOXES_ARGS = ("simulator=boxes", "dataset=boxes_tasks", "agent=re", "~llm", "~segmenter", "runner.progress=false")
+BOXES_ARGS = ("simulator=boxes", "dataset=boxes_tasks", "agent=random_walk", "~llm", "~segmenter", "runner.progress=false")

@@ -10,7 +10,7 @@ from conftest import read_jsonl, run_avos
 
 
 def airsim_args(port: int, tasks_dir, out, *extra: str) -> list[str]:
-    return ["simulator=airsim", "dataset=boxes_tasks", "agent=re", "~llm", "~segmenter", "runner.progress=false",
+    return ["simulator=airsim", "dataset=boxes_tasks", "agent=random_walk", "~llm", "~segmenter", "runner.progress=false",
             f"simulator.port={port}", "simulator.settle_s=0", "simulator.reconnect_backoff_s=0.2",
             f"simulator.target_objects_file={tasks_dir / 'objects.json'}", f"hydra.run.dir={out}", *extra]
 

@@ -17,7 +17,7 @@ def one_line_error(p) -> str:
 
 def test_unknown_group_option(boxes_tasks):
     msg = one_line_error(run_avos(*BOXES_ARGS, "agent=nosuch", tasks=boxes_tasks))
-    assert "agent=nosuch" in msg and "valid agent options" in msg and "re" in msg
+    assert "agent=nosuch" in msg and "valid agent options" in msg and "random_walk" in msg
 
 
 def test_unknown_experiment(boxes_tasks):

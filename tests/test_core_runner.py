@@ -14,7 +14,7 @@ def test_run_writes_results_and_metrics(boxes_tasks, tmp_path):
     recs = read_jsonl(out / "results.jsonl")
     assert sorted(r["task_id"] for r in recs) == [str(i) for i in range(1, 7)]
     for r in recs:
-        assert r["protocol"] == "strict" and r["agent"] == "re"
+        assert r["protocol"] == "strict" and r["agent"] == "random_walk"
         assert 1 <= r["steps"] <= 12  # the scene's step_all
         assert len(r["trace"]) == r["steps"]
         assert r["trace"][0]["action"] in {"Go Up", "Go Down", "Turn Left", "Turn Right", "Go Forward", "Go Left",
@@ -22,7 +22,7 @@ def test_run_writes_results_and_metrics(boxes_tasks, tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["n_episodes"] == 6 and m["groups"]["total"]["n"] == 6
     assert {"easy", "medium", "hard", "total"} <= set(m["groups"])
-    assert (out / "metrics.md").read_text().startswith("# re")
+    assert (out / "metrics.md").read_text().startswith("# random_walk")
     assert "Total SR" in p.stderr + p.stdout or "total" in (p.stderr + p.stdout).lower()
 
 

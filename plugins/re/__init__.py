@@ -1,4 +1,5 @@
-"""RE baseline: a random feasible action each step, and the no-op stages every agent can use."""
+"""RE baseline: a random feasible action each step until the target check says stop, and the
+no-op stages every agent can use."""
 from __future__ import annotations
 
 import hashlib
@@ -8,6 +9,7 @@ import numpy as np
 
 from avos_core.geometry import backproject, segment_blocked
 from avos_core.hookspecs import hookimpl
+from avos_core.identify import identify_target
 from avos_core.interfaces import Memory, Perceiver, Planner, Reasoner
 from avos_core.motion import in_bounds_moves, predict
 from avos_core.types import Action, Decision, Observation, TaskView
@@ -26,6 +28,7 @@ class RandomConfig:
     seed: int = 0  # episode randomness = f(seed, task id)
     clearance: float = 1.5  # metres kept from any point seen in the current depth image
     depth_stride: int = 8  # back-project every n-th pixel for the obstacle check
+    identify: bool = True  # ask the target-identification query each step (needs an llm) and stop on yes
 
 
 class RandomPlanner(Planner):
@@ -37,6 +40,7 @@ class RandomPlanner(Planner):
     def reset(self, task: TaskView, memory: Memory) -> None:
         self.rng = episode_rng(self.cfg.seed, task.id)
         self.scene = task.scene
+        self.target_image = task.load_target_image() if self.cfg.identify and self.llm is not None else None
 
     def feasible(self, obs: Observation) -> list[Action]:
         pts, _ = backproject(obs.depth, obs.intrinsics, obs.pose, self.cfg.depth_stride, obs.max_depth)
@@ -49,6 +53,8 @@ class RandomPlanner(Planner):
         return out
 
     def plan(self, obs: Observation, memory: Memory) -> Decision:
+        if self.target_image is not None and identify_target(self.llm, obs, memory.task, self.target_image, memory):
+            return Decision(Action.STOP, target_identified=True)
         options = self.feasible(obs) or [Action.TURN_LEFT]
         action = options[int(self.rng.integers(len(options)))]
         memory.counters["infeasible_moves"] += len(Action.moves()) - len(options)
