@@ -3,7 +3,8 @@
 One core: Open3D's ray caster runs with nthreads=1 and numpy/BLAS are limited to one thread
 (set before numpy is imported). Poses are a fixed, deterministic sample over the scene's flight
 volume (lattice positions, four yaws, pitches 0 / -30 / -60 / -90), so runs compare.
-Usage: python bench/bench_render.py [--frames N] [--scene ID] [--seed S] [--threads T]
+Prints wall-clock and CPU-time medians (the latter is the one-core cost when other processes
+share the machine). Usage: python bench/bench_render.py [--frames N] [--scene ID] [--seed S] [--threads T]
 """
 from __future__ import annotations
 
@@ -52,12 +53,17 @@ def main() -> None:
     build_s = time.perf_counter() - t0
     r = Renderer(city, nthreads=a.threads)
     r.render(Pose(0, 0, 10))  # BVH build and first-touch allocations stay out of the figures
-    ts = []
+    ts, cpu, cast = [], [], []
     for p in poses(city.scene, a.frames):
-        t = time.perf_counter()
+        c0 = time.process_time()
+        r._cast(p)
+        cast.append(time.process_time() - c0)
+        t, c = time.perf_counter(), time.process_time()
         r.render(p)
         ts.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     med = statistics.median(ts)
+    mcpu, mcast = statistics.median(cpu), statistics.median(cast)
     s = city.scene
     print(f"scene {a.scene} (seed {a.seed}): {s.x_max - s.x_min:.0f} x {s.y_max - s.y_min:.0f} m = {s.area_m2:,.0f} m2, "
           f"z {s.z_min:g}..{s.z_max:g} m; {len(city.objects)} objects, {len(city.triangles):,} triangles, "
@@ -65,6 +71,11 @@ def main() -> None:
     print(f"render 640x480 RGB+depth+instance+semantic, {a.threads} thread(s), {a.frames} frames: "
           f"median {med * 1000:.1f} ms = {1 / med:.1f} fps (p10 {np.percentile(ts, 10) * 1000:.1f} ms, "
           f"p90 {np.percentile(ts, 90) * 1000:.1f} ms); target >= 30 fps")
+    # CPU time is what one core spends per frame; it stays meaningful when other processes
+    # share the cores, which inflates the wall-clock figure
+    print(f"CPU time per frame: median {mcpu * 1000:.1f} ms = {1 / mcpu:.1f} fps on one core "
+          f"(ray casting alone {mcast * 1000:.1f} ms, shading and ids {max(mcpu - mcast, 0) * 1000:.1f} ms); "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":

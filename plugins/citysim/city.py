@@ -505,14 +505,14 @@ class CityBuilder:
             title, sub = self.pick(BILLBOARD_TITLES)
             bw, bh = min(frontage * 0.6, 10.0), min(5.0, (height - 6) * 0.6)
             if bh > 2:
-                img = T.poster_art(r, title, sub, bw, bh, px_per_m=32)
+                img = T.poster_art(r, title, sub, bw, bh, px_per_m=24)
                 oid = self.new("billboard", name=title, color=None, mount="wall", parent=bid,
                                facing=float(math.degrees(math.atan2(n[1], n[0]))), text=f"{title} {sub}")
                 mb.box(pc[0], pc[1], z0 + height - bh - 1.5, math.degrees(math.atan2(n[1], n[0])), bw, 0.3, bh,
                        {"front": self.atlas.add(img), "all": tex["metal"]}, oid, CLS["billboard"], bottom=True)
         if r.random() < 0.12:
             title, sub = self.pick(BILLBOARD_TITLES)
-            img = T.poster_art(r, title, sub, 8, 3.5, px_per_m=32)
+            img = T.poster_art(r, title, sub, 8, 3.5, px_per_m=24)
             oid = self.new("billboard", name=title, mount="roof", parent=bid, facing=yaw, text=f"{title} {sub}")
             p = c + f * (depth / 2 - 1.5)
             mb.box(p[0], p[1], top + 1.2, yaw, min(8.0, frontage * 0.8), 0.3, 3.5,
@@ -999,7 +999,7 @@ class CityBuilder:
         on_poles = bool(r.random() < 0.6) if on_poles is None else on_poles
         title, sub = self.pick(BILLBOARD_TITLES)
         bw, bh = 7.0, 3.2
-        img = self.atlas.add(T.poster_art(r, title, sub, bw, bh, px_per_m=40))
+        img = self.atlas.add(T.poster_art(r, title, sub, bw, bh, px_per_m=28))
         oid = self.new("billboard", name=title, mount="pole" if on_poles else "standalone", facing=yaw,
                        text=f"{title} {sub}")
         base = 5.0 if on_poles else 0.6

@@ -38,27 +38,30 @@ class Atlas:
     def __init__(self, width: int = 4096, max_height: int = 8192):
         self.width = width
         self.image = np.zeros((max_height, width, 3), np.uint8)
-        self.shelf_y, self.shelf_h, self.cursor = 0, 0, 0
+        self.top = 0  # first row no shelf uses yet
+        self.shelves: dict[int, list[int]] = {}  # height bucket -> [shelf y, cursor x]
         self._solid: dict[tuple[int, int, int], Tex] = {}
 
     def add(self, img: np.ndarray, repeat: bool = False) -> Tex:
         """Place `img`; a tile meant to repeat is resized to power-of-two sides, so the renderer
-        wraps texture coordinates with a bit mask instead of a float modulo."""
+        wraps texture coordinates with a bit mask instead of a float modulo. Images share a
+        shelf with others of the same power-of-two height class, which keeps the atlas dense."""
         if repeat:
             h, w = img.shape[:2]
             img = cv2.resize(img, (pow2(w), pow2(h)), interpolation=cv2.INTER_NEAREST)
         h, w = img.shape[:2]
         if w > self.width:
             raise ValueError(f"texture {w} px wider than the atlas ({self.width})")
-        if self.cursor + w > self.width:
-            self.shelf_y += self.shelf_h
-            self.shelf_h, self.cursor = 0, 0
-        if self.shelf_y + h > self.image.shape[0]:
-            raise ValueError("texture atlas full")
-        x, y = self.cursor, self.shelf_y
+        bucket = pow2(h)
+        shelf = self.shelves.get(bucket)
+        if shelf is None or shelf[1] + w > self.width:
+            if self.top + bucket > self.image.shape[0]:
+                raise ValueError("texture atlas full")
+            shelf = self.shelves[bucket] = [self.top, 0]
+            self.top += bucket
+        x, y = shelf[1], shelf[0]
         self.image[y:y + h, x:x + w] = img
-        self.cursor += w
-        self.shelf_h = max(self.shelf_h, h)
+        shelf[1] += w
         return Tex(x, y, w, h)
 
     def solid(self, rgb: tuple[int, int, int]) -> Tex:
@@ -68,8 +71,7 @@ class Atlas:
         return self._solid[key]
 
     def finish(self) -> np.ndarray:
-        used = self.shelf_y + self.shelf_h
-        return np.ascontiguousarray(self.image[:max(used, 1)])
+        return np.ascontiguousarray(self.image[:max(self.top, 1)])
 
 
 def pow2(n: int) -> int:
