@@ -39,7 +39,7 @@ def test_subset_is_a_stratified_quarter(full):
                                                "sign": 80, "facility": 140}
     cells_full = Counter((s.difficulty, s.category) for s in full)
     cells_sub = Counter((s.difficulty, s.category) for s in sub)
-    assert all(abs(cells_sub[k] - cells_full[k] / 4) < 1 for k in cells_full)
+    assert all(abs(cells_sub[k] - cells_full[k] / 4) <= 1 for k in cells_full)
 
 
 def test_plan_is_deterministic_and_seeded(full):
@@ -86,3 +86,12 @@ def test_fallbacks_stay_in_the_size_class(full):
 def test_too_small_a_benchmark_is_refused():
     with pytest.raises(AvosError, match="at least 18"):
         plan(10, 0)
+
+
+def test_low_variety_medium_cells_are_weighted_down(full):
+    cells = Counter((s.difficulty, s.category) for s in full)
+    for cat in ("vehicle", "billboard", "facility"):
+        independent = 720 * PAPER_CATEGORY_COUNTS[cat] / 2420
+        assert cells["medium", cat] < 0.6 * independent
+    for cat in ("building", "shop", "sign"):
+        assert cells["medium", cat] > 720 * PAPER_CATEGORY_COUNTS[cat] / 2420

@@ -28,11 +28,18 @@ def look(o) -> tuple:
     return (o.cls, o.color)
 
 
-def look_groups(city) -> dict[int, list[int]]:
-    """For every target-category object, the ids of the other objects with the same look."""
+def look_groups(city, margin: float = 20.0) -> dict[int, list[int]]:
+    """For every target-category object of the scene, the ids of the other objects with the same look.
+
+    The scene is its bounds grown by `margin` (the success radius): an agent flies inside the
+    bounds, and what it can mistake for the target within the success radius is an object in there.
+    """
+    sc = city.scene
+    lo = np.array([sc.x_min - margin, sc.y_min - margin])
+    hi = np.array([sc.x_max + margin, sc.y_max + margin])
     groups: dict[tuple, list[int]] = {}
     for o in city.objects:
-        if o.category:
+        if o.category and np.all((o.center[:2] >= lo) & (o.center[:2] <= hi)):
             groups.setdefault(look(o), []).append(o.id)
     return {i: [j for j in ids if j != i] for ids in groups.values() for i in ids}
 

@@ -156,7 +156,7 @@ class CityContext:
         if key not in self.visible:
             p = self.lattice.positions[node]
             pose = Pose(float(p[0]), float(p[1]), float(p[2]), yaw=yaw, pitch=self.params.camera_pitch)
-            self.visible[key] = self.counter.count(pose, obj) >= self.params.min_target_pixels
+            self.visible[key] = self.counter.visible(pose, obj, self.params.min_target_pixels)
         return self.visible[key]
 
     def near_nodes(self, obj) -> np.ndarray:
@@ -186,9 +186,12 @@ class CityContext:
         return test
 
     def pick_start(self, rng: np.random.Generator, obj) -> Optional[tuple[int, float]]:
+        """A free node at least `min_start_distance` from the target horizontally, and near enough
+        that a detour of 40% over the straight line still fits in the step limit (less 4 turns)."""
         P = self.lattice.positions
-        far = np.linalg.norm(P[:, :2] - np.asarray(obj.center, float)[:2], axis=1) >= self.params.min_start_distance
-        ok = np.flatnonzero(self.free & far)
+        d = np.linalg.norm(P[:, :2] - np.asarray(obj.center, float)[:2], axis=1)
+        reach = 0.6 * (self.info.step_limit - 4) * self.info.step_x
+        ok = np.flatnonzero(self.free & (d >= self.params.min_start_distance) & (d <= reach))
         if len(ok) == 0:
             return None
         return int(ok[rng.integers(len(ok))]), float(YAWS[rng.integers(4)])

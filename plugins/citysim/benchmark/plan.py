@@ -26,6 +26,10 @@ SMALL_SCENE_M2 = 50_000.0  # the paper's rule: easy tasks in small scenes, mediu
 # Building a large city takes seconds, so few cities keep generation and episodes fast.
 TASKS_PER_CITY = 200
 SUBSET_FRACTION = 0.25  # the paper's 605 of 2420
+# The paper gives the two distributions, not their joint table. A medium target must be unique in a
+# large scene, and citysim's vehicles, facilities and ads come in few looks (a large scene has a
+# handful of unique ones), so the table weights those three medium cells down; the margins stay exact.
+JOINT_WEIGHTS = {("medium", "vehicle"): 0.3, ("medium", "billboard"): 0.3, ("medium", "facility"): 0.3}
 
 
 @dataclass(frozen=True)
@@ -58,17 +62,30 @@ def scaled_counts(counts: dict[str, int], n: int) -> dict[str, int]:
     return out
 
 
-def joint_counts(rows: dict[str, int], cols: dict[str, int]) -> dict[tuple[str, str], int]:
-    """An integer table with the given row and column sums, close to the independent product.
+def joint_counts(rows: dict[str, int], cols: dict[str, int],
+                 weights: dict[tuple[str, str], float] | None = None) -> dict[tuple[str, str], int]:
+    """An integer table with the given row and column sums, close to the weighted product.
 
-    Cells start at the floor of rows x cols / n; the remaining units go to the cells with the
-    largest remainders whose row and column both still lack units, then to any such pair.
+    The real-valued table is the product rows x cols / n with each cell scaled by its weight
+    (default 1), fitted back to both margins by iterative proportional fitting. Cells start at
+    its floor; the remaining units go to the cells with the largest remainders whose row and
+    column both still lack units, then to any such pair.
     """
     n = sum(rows.values())
     if n != sum(cols.values()):
         raise AvosError(f"joint_counts: row total {n} != column total {sum(cols.values())}")
-    exact = {(r, c): rows[r] * cols[c] / n if n else 0.0 for r in rows for c in cols}
-    table = {k: int(np.floor(v)) for k, v in exact.items()}
+    w = weights or {}
+    exact = {(r, c): rows[r] * cols[c] / n * w.get((r, c), 1.0) if n else 0.0 for r in rows for c in cols}
+    for _ in range(200 if w else 0):
+        for r in rows:
+            tot = sum(exact[r, c] for c in cols)
+            for c in cols:
+                exact[r, c] *= rows[r] / tot if tot else 0.0
+        for c in cols:
+            tot = sum(exact[r, c] for r in rows)
+            for r in rows:
+                exact[r, c] *= cols[c] / tot if tot else 0.0
+    table = {k: int(np.floor(v + 1e-9)) for k, v in exact.items()}
     rdef = {r: rows[r] - sum(table[r, c] for c in cols) for r in rows}
     cdef = {c: cols[c] - sum(table[r, c] for r in rows) for c in cols}
     for (r, c) in sorted(exact, key=lambda k: -(exact[k] - table[k])):
@@ -97,7 +114,7 @@ def plan(size: int = 2420, seed: int = 0) -> list[TaskSpec]:
                         "(so that every difficulty and every category gets a task)")
     diffs = scaled_counts(PAPER_DIFFICULTY_COUNTS, size)
     cats = scaled_counts(PAPER_CATEGORY_COUNTS, size)
-    table = joint_counts(diffs, cats)
+    table = joint_counts(diffs, cats, JOINT_WEIGHTS)
     rng = np.random.default_rng(derive_seed("plan", GENERATOR_VERSION, size, seed))
     cells: list[tuple[str, str, str]] = []
     for d in DIFFICULTIES:
@@ -148,14 +165,17 @@ def stratified_subset(specs: list[TaskSpec], fraction: float = SUBSET_FRACTION, 
     """A share of every (difficulty, category) cell, chosen at random inside the cell.
 
     The cell sizes form the `joint_counts` table of the scaled difficulty and category counts,
-    so both distributions of the subset are exactly the full plan's, scaled.
+    fitted to the full plan's table: both distributions of the subset are exactly the full
+    plan's, scaled, and every cell is within a task or two of a quarter of its full size.
     """
     n = round(len(specs) * fraction)
     cells: dict[tuple[str, str], list[TaskSpec]] = {}
     for s in specs:
         cells.setdefault((s.difficulty, s.category), []).append(s)
-    want = joint_counts(scaled_counts(dict(Counter(s.difficulty for s in specs)), n),
-                        scaled_counts(dict(Counter(s.category for s in specs)), n))
+    drow, dcol = Counter(s.difficulty for s in specs), Counter(s.category for s in specs)
+    # weights that make the fitted table the full plan's table, scaled
+    weights = {(d, c): len(v) * len(specs) / (drow[d] * dcol[c]) for (d, c), v in cells.items()}
+    want = joint_counts(scaled_counts(dict(drow), n), scaled_counts(dict(dcol), n), weights)
     rng = np.random.default_rng(derive_seed("subset", GENERATOR_VERSION, len(specs), seed, fraction))
     chosen: list[TaskSpec] = []
     for (d, c), members in cells.items():

@@ -12,6 +12,10 @@ import numpy as np
 from avos_core.types import Pose
 
 
+# the 12 edges of a box whose corners are numbered x * 4 + y * 2 + z
+EDGES = np.array([(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1])
+
+
 class VisibleCounter:
     def __init__(self, city, renderer):
         self.city = city
@@ -25,10 +29,16 @@ class VisibleCounter:
         lo, hi = np.asarray(obj.aabb_min, float), np.asarray(obj.aabb_max, float)
         corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
         cam = (corners - pose.position) @ pose.rotation()
-        if np.any(cam[:, 2] <= 1e-3):
-            if np.all(cam[:, 2] <= 1e-3):
+        near = 1e-3
+        if np.any(cam[:, 2] < near):
+            # the part of the box in front of the camera is the hull of its corners there and of
+            # the points where its edges cross the near plane
+            a, b = cam[EDGES[:, 0]], cam[EDGES[:, 1]]
+            cross = (a[:, 2] - near) * (b[:, 2] - near) < 0
+            t = (near - a[cross, 2]) / (b[cross, 2] - a[cross, 2])
+            cam = np.concatenate([cam[cam[:, 2] >= near], a[cross] + t[:, None] * (b[cross] - a[cross])])
+            if len(cam) == 0:
                 return np.zeros(0, np.int64)
-            return np.arange(i.width * i.height)
         u = i.fx * cam[:, 0] / cam[:, 2] + i.cx
         v = i.fy * cam[:, 1] / cam[:, 2] + i.cy
         # two pixels of margin: the pixel rays sample pixel centres, the box edges fall anywhere
@@ -40,9 +50,19 @@ class VisibleCounter:
         return (vv * i.width + uu).reshape(-1)
 
     def count(self, pose: Pose, obj) -> int:
+        """Unoccluded pixels of `obj`, equal to `Renderer.count_visible(pose, obj.id)`."""
+        return self._count(pose, obj, self._pixels(pose, obj))
+
+    def visible(self, pose: Pose, obj, min_pixels: int) -> bool:
+        """`count(...) >= min_pixels`, deciding from every 4th pixel first when that already suffices."""
+        pix = self._pixels(pose, obj)
+        if len(pix) >= 4 * min_pixels and self._count(pose, obj, pix[::4]) >= min_pixels:
+            return True
+        return self._count(pose, obj, pix) >= min_pixels
+
+    def _count(self, pose: Pose, obj, pix: np.ndarray) -> int:
         import open3d as o3d
 
-        pix = self._pixels(pose, obj)
         if len(pix) == 0:
             return 0
         R = pose.rotation().astype(np.float32)
