@@ -15,6 +15,11 @@ EPS = 0.02  # texture pixels kept away from a non-repeating tile's edge
 MAX_EDGE = 12.0  # metres: longer quads are split (see `quad`)
 
 
+def _cross(a, b) -> np.ndarray:
+    """np.cross for two 3-vectors without its per-call overhead (the builder calls it 10^5 times)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
@@ -39,7 +44,7 @@ class MeshBuilder:
         make Embree's BVH boxes overlap everything and slow every ray down.
         """
         p0, u, v = (np.asarray(a, float) for a in (p0, u, v))
-        normal = np.cross(v, u)
+        normal = _cross(v, u)
         nn = np.linalg.norm(normal)
         if nn < 1e-12:
             return
@@ -50,6 +55,9 @@ class MeshBuilder:
             if abs(r_ - 1.0) > 1e-9 and n_ & (n_ - 1):
                 raise ValueError(f"a repeated tile needs power-of-two sides (Atlas.add(..., repeat=True)), got {tex}")
         su, sv = rep[0] * tex.w, rep[1] * tex.h
+        if nu == 1 and nv == 1:
+            self._quad1(p0, u, v, su, sv, tex, normal, inst, cls)
+            return
         gu = np.linspace(0.0, 1.0, nu + 1)
         gv = np.linspace(0.0, 1.0, nv + 1)
         P = p0[None, None, :] + gv[:, None, None] * v[None, None, :] + gu[None, :, None] * u[None, None, :]
@@ -74,11 +82,24 @@ class MeshBuilder:
         self.attr.append(np.concatenate([rows, extra], axis=1))
         self.ids.append(np.tile(np.array([[inst, cls]]), (len(rows), 1)))
 
+    def _quad1(self, p0, u, v, su, sv, tex: Tex, normal, inst: int, cls: int) -> None:
+        base = self.n
+        self.verts.append(np.array([p0, p0 + u, p0 + u + v, p0 + v]))
+        self.n += 4
+        self.tris.append(np.array([[base, base + 1, base + 2], [base, base + 2, base + 3]]))
+        s0, s1, t0, t1 = EPS, su - EPS, EPS, sv - EPS
+        nx, ny, nz = normal
+        # triangle (0, 1, 2): corners (s0,t0) (s1,t0) (s1,t1); triangle (0, 2, 3): (s0,t0) (s1,t1) (s0,t1)
+        self.attr.append(np.array([
+            [s0, s1 - s0, s1 - s0, t0, 0.0, t1 - t0, tex.x, tex.y, tex.w, tex.h, nx, ny, nz],
+            [s0, s1 - s0, 0.0, t0, t1 - t0, t1 - t0, tex.x, tex.y, tex.w, tex.h, nx, ny, nz]]))
+        self.ids.append(np.array([[inst, cls], [inst, cls]]))
+
     def face(self, center, normal, right, half_w: float, half_h: float, tex: Tex, inst: int, cls: int,
              rep=(1.0, 1.0)) -> None:
         """A rectangle centred at `center` facing `normal`, `right` being the viewer's right."""
         c, n, r = (np.asarray(a, float) for a in (center, normal, right))
-        down = np.cross(r, n)  # so that cross(down, right) == normal
+        down = _cross(r, n)  # so that cross(down, right) == normal
         self.quad(c - half_w * r - half_h * down, 2 * half_w * r, 2 * half_h * down, tex, inst, cls, rep)
 
     def box(self, cx: float, cy: float, z0: float, yaw: float, w: float, d: float, h: float,
@@ -172,9 +193,9 @@ class MeshBuilder:
     def _poly4(self, p, tex: Tex, inst: int, cls: int, outward: np.ndarray) -> None:
         """Quad from 4 corner points (top-left, top-right, bottom-right, bottom-left), any shape."""
         p = [np.asarray(q, float) for q in p]
-        n = np.cross(p[3] - p[0], p[1] - p[0])
+        n = _cross(p[3] - p[0], p[1] - p[0])
         if np.linalg.norm(n) < 1e-12:
-            n = np.cross(p[2] - p[1], p[0] - p[1])
+            n = _cross(p[2] - p[1], p[0] - p[1])
         if np.dot(n, outward) < 0:
             n = -n
         n = _unit(n)
@@ -191,7 +212,7 @@ class MeshBuilder:
 
     def _tri(self, a, b, c, tex: Tex, inst: int, cls: int) -> None:
         a, b, c = (np.asarray(q, float) for q in (a, b, c))
-        n = np.cross(b - a, c - a)
+        n = _cross(b - a, c - a)
         nn = np.linalg.norm(n)
         if nn < 1e-12:
             return
