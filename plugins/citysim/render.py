@@ -69,14 +69,11 @@ class _Tables:
         self.haze = np.round((1.0 - np.exp(-np.maximum(d - HAZE_NEAR, 0.0) / HAZE_M)) * 256).astype(np.uint16)
 
 
-_TABLES: dict[int, _Tables] = {}
-
-
 def tables(city: City) -> _Tables:
-    key = id(city)
-    t = _TABLES.get(key)
-    if t is None or t.n != len(city.tri_attr):
-        t = _TABLES[key] = _Tables(city)
+    """The city's render tables, built once and kept on the city (so they die with it)."""
+    t = getattr(city, "_render_tables", None)
+    if t is None:
+        t = city._render_tables = _Tables(city)
     return t
 
 
