@@ -164,12 +164,6 @@ class BaselinePlanner(Planner):
         nodes = reach[best]
         return nodes, dist[nodes] + np.sqrt(d2[np.arange(len(pts)), best])
 
-    def step_toward(self, obs: Observation, src: int, goal: int, pred: np.ndarray) -> Optional[Action]:
-        hop = self.lattice.first_hop(pred, src, goal)
-        if hop is None:
-            return None
-        return self.lattice.move_action(obs.pose, src, hop, self.cfg.face_travel)
-
     def move_clear(self, obs: Observation, action: Action, memory: Memory) -> bool:
         """A move stays in bounds, crosses no known obstacle and was never refused from here."""
         if action in (Action.TURN_LEFT, Action.TURN_RIGHT, Action.STOP):
