@@ -143,3 +143,16 @@ def test_count_visible_matches_the_full_instance_image():
         assert r.count_visible(pose, int(oid)) == n
     hidden = next(o.id for o in city.objects if o.id not in set(ids.tolist()))
     assert r.count_visible(pose, hidden) == 0
+
+
+def test_look_command_writes_pngs_and_names_bad_input(tmp_path, capsys):
+    from avos_core.images import read_rgb
+    from plugins.citysim.__main__ import main
+
+    assert main(["render", "--scene", "1", "--pose", "0,0,15,45,-40", "--width", "64", "--height", "48",
+                 "--out", str(tmp_path)]) == 0
+    img = read_rgb(next(tmp_path.glob("scene1_*.png")))
+    assert img.shape == (48, 64, 3) and img.std() > 10
+    assert main(["render", "--scene", "1", "--pose", "0,0", "--out", str(tmp_path)]) == 2
+    assert main(["render", "--scene", "9", "--out", str(tmp_path)]) == 2
+    assert "valid: 1, 2, 3, 4, 5, 6" in capsys.readouterr().err

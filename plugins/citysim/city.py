@@ -1157,7 +1157,8 @@ class CityBuilder:
             o.aabb_min, o.aabb_max = lo[o.id], hi[o.id]
             o.center = (lo[o.id] + hi[o.id]) / 2.0
             o.attrs["category"] = CATEGORY_OF.get(o.cls)
-            o.attrs["in_bounds"] = bool(abs(o.center[0]) <= s.x_half and abs(o.center[1]) <= s.y_half)
+            o.attrs["in_bounds"] = bool(abs(o.center[0]) <= s.x_half and abs(o.center[1]) <= s.y_half
+                                        and o.id != self.outskirts)
             if "facing" in o.attrs and o.attrs["facing"] is not None:
                 o.attrs["facing"] = float(((o.attrs["facing"] + 180.0) % 360.0) - 180.0)
         self._near()
