@@ -20,7 +20,9 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        exclude_keys: [hydra.run.dir, hydra.sweep.dir, runner.workers, runner.progress]
+        # paths and URLs would nest job folders; result-neutral options do not name a job
+        exclude_keys: [hydra.run.dir, hydra.sweep.dir, runner.workers, runner.concurrency, runner.progress,
+                       llm.api_base, llm.cache_dir, dataset.cache_dir, dataset.path]
   callbacks:
     sweep_summary:
       _target_: avos_core.sweep.SweepSummary
