@@ -844,13 +844,14 @@ class CityBuilder:
                 self._tree(tx, ty, z)
         self._railing_rect(inner, z)
 
-    def _tree(self, x: float, y: float, z: float) -> int:
+    def _tree(self, x: float, y: float, z: float, street: bool = False) -> int:
         r, mb = self.rng, self.mb
         tid = self.new("tree", color="green")
-        h = float(r.uniform(5, 9))
-        rad = float(r.uniform(1.6, 3.0))
-        mb.prism(x, y, z, z + h * 0.45, 0.18, self.tex["bark"], tid, CLS["tree"], sides=5, top=False)
-        mb.blob(x, y, z + h * 0.35, z + h, rad, self.pick(self.tex["leaves"]), tid, CLS["tree"], rng=r)
+        h = float(r.uniform(6, 8)) if street else float(r.uniform(5, 9))
+        rad = float(r.uniform(1.1, 1.7)) if street else float(r.uniform(1.6, 3.0))
+        low = 0.55 if street else 0.35
+        mb.prism(x, y, z, z + h * (low + 0.1), 0.18, self.tex["bark"], tid, CLS["tree"], sides=5, top=False)
+        mb.blob(x, y, z + h * low, z + h, rad, self.pick(self.tex["leaves"]), tid, CLS["tree"], rng=r)
         return tid
 
     def _pavilion(self, x: float, y: float, z: float) -> int:
@@ -1104,8 +1105,8 @@ class CityBuilder:
                     t += 1.5
                     continue
                 roll = r.random()
-                if roll < 0.3 and kind != "park":
-                    self._tree(p[0], p[1], z) if self.try_take(p[0], p[1], 1.0, 1.0) else None
+                if roll < 0.16 and kind != "park":  # sparse and slim: street trees must not hide every signboard
+                    self._tree(p[0], p[1], z, street=True) if self.try_take(p[0], p[1], 1.0, 1.0) else None
                 elif roll < 0.34:
                     self._hydrant(p[0], p[1])
                 elif roll < 0.38:
