@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
                 cross = [o for o in city.objects if o.attrs.get("axis") == "crossing" and o.attrs["in_bounds"]]
                 cx, cy = (float(cross[0].center[0]), float(cross[0].center[1])) if cross else (0.0, 0.0)
                 for z in sorted({min(max(z, s.z_min + 1), s.z_max) for z in (10.0, 20.0, 40.0)}):
-                    rgb, depth, inst, sem = r.render(Pose(cx, cy, z, 35.0, -40.0))
+                    rgb, depth, _, sem = r.render(Pose(cx, cy, z, 35.0, -40.0))
                     _write(out / f"scene{sid}_z{z:g}.png", rgb)
                     d = (255 * (1 - np.clip(depth / 100.0, 0, 1))).astype(np.uint8)
                     strip = np.concatenate([rgb, _palette(len(VOCABULARY))[sem], np.repeat(d[..., None], 3, 2)], 1)

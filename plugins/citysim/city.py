@@ -613,7 +613,7 @@ class CityBuilder:
                 self._pavilion(x0 + 4.0, (y0 + split) / 2, self.SIDEWALK_Z + 0.02)
             self._lawn_area((x0, y0, x1, split), trees=True)
             lot = (x0, split + 1, x1, y1)
-        lid = self._parking_lot(lot, lawn=True)
+        self._parking_lot(lot, lawn=True)
         lx0, ly0, lx1, ly1 = lot
         for _ in range(int(r.integers(1, 3))):
             if ly0 > y0 + 1:  # "the white box beside the lawn parking lot": on the lawn strip's edge
@@ -698,7 +698,6 @@ class CityBuilder:
         c = np.array([cx, cy, z])
         C = CLS[cls]
         if cls == "police car":
-            color_name = "white"
             paint = T.COLORS["white"]
             oid = self.new(cls, name="POLICE", color="white and blue", facing=yaw, **attrs)
             side = self.cached(("police side",), lambda: T.car_side(r, paint, band=(30, 60, 170), text="POLICE"))
@@ -708,7 +707,6 @@ class CityBuilder:
             for s_, col in ((-1, (220, 30, 30)), (1, (30, 60, 230))):
                 p = c + lat * s_ * 0.35
                 mb.box(p[0], p[1], z + 0.3 + 0.8 + 0.62, yaw, 0.6, 0.35, 0.18, atlas.solid(col), oid, C)
-            self.take(cx - 2.4, cy - 2.4, cx + 2.4, cy + 2.4) if attrs.get("parked") == "roadside" else None
             return oid
         if cls == "truck":
             color_name = self.pick(["white", "blue", "red", "orange", "green"])
@@ -762,12 +760,11 @@ class CityBuilder:
         for a in offsets:
             for s_ in (-1, 1):
                 p = c + f * a + lat * s_ * (half_w - 0.05)
-                self.mb.box(p[0], p[1], c[2], 0.0, 0.3, 0.7, 0.62, self.tex["dark"], oid, CLS["car"] if False else C)
+                self.mb.box(p[0], p[1], c[2], 0.0, 0.3, 0.7, 0.62, self.tex["dark"], oid, C)
 
     def _roadside_vehicles(self, xs, ys) -> None:
         """Vehicles parked along the kerbs and standing in the lanes."""
         r = self.rng
-        s = self.spec
         X0, Y0, X1, Y1 = self.ext
         for x in xs:
             w = self.rw_x[x]
@@ -825,7 +822,7 @@ class CityBuilder:
             py = float(r.uniform(y0 + 4, y1 - 4))
             if self.try_take(px, py, 3.0, 3.0):
                 self._pavilion(px, py, z)
-        for q in range(int(r.integers(2, 5))):
+        for _ in range(int(r.integers(2, 5))):
             bx = float(r.uniform(x0 + 2, x1 - 2))
             if self.try_take(bx - 0.0, cy + 2.2, 1.0, 0.4):
                 self._bench(bx, cy + 2.2, z, -90.0)
@@ -1084,7 +1081,6 @@ class CityBuilder:
         r = self.rng
         x0, y0, x1, y1 = b
         z = self.SIDEWALK_Z
-        s = self.spec
         edges = [(np.array([x0, y0 + 1.2]), np.array([x1, y0 + 1.2]), np.array([0, 1.0]), -90.0),
                  (np.array([x0, y1 - 1.2]), np.array([x1, y1 - 1.2]), np.array([0, -1.0]), 90.0),
                  (np.array([x0 + 1.2, y0]), np.array([x0 + 1.2, y1]), np.array([1.0, 0]), 180.0),
@@ -1106,7 +1102,8 @@ class CityBuilder:
                     continue
                 roll = r.random()
                 if roll < 0.16 and kind != "park":  # sparse and slim: street trees must not hide every signboard
-                    self._tree(p[0], p[1], z, street=True) if self.try_take(p[0], p[1], 1.0, 1.0) else None
+                    if self.try_take(p[0], p[1], 1.0, 1.0):
+                        self._tree(p[0], p[1], z, street=True)
                 elif roll < 0.34:
                     self._hydrant(p[0], p[1])
                 elif roll < 0.38:

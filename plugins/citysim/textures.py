@@ -78,10 +78,6 @@ def pow2(n: int) -> int:
     return 1 << max(0, int(n - 1).bit_length())
 
 
-def is_pow2(n: int) -> bool:
-    return n > 0 and n & (n - 1) == 0
-
-
 def color(name_or_rgb) -> tuple[int, int, int]:
     return COLORS[name_or_rgb] if isinstance(name_or_rgb, str) else tuple(int(c) for c in name_or_rgb)
 
