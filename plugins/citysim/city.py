@@ -461,49 +461,69 @@ class CityBuilder:
                   cx + (frontage if front_axis_x else depth) / 2, cy + (depth if front_axis_x else frontage) / 2)
         lat = np.array([-f[1], f[0], 0.0])
         c = np.array([cx, cy, 0.0])
-        sides = [(f, lat, frontage, depth), (-f, -lat, frontage, depth), (lat, -f, depth, frontage), (-lat, f, depth, frontage)]
-        for n, right, width, dist in sides:
-            fc = c + n * dist / 2
-            gh = 4.5
-            mb.face(fc + np.array([0, 0, z0 + gh / 2]), n, right, width / 2, gh / 2, ground_tex, bid, CLS["building"],
-                    (width / 3.0, 1.0))
-            uh = height - gh
-            if uh > 0:
-                mb.face(fc + np.array([0, 0, z0 + gh + uh / 2]), n, right, width / 2, uh / 2, up, bid, CLS["building"],
-                        (width / 3.0, uh / 3.5))
+        rim = self.atlas.solid(tuple(int(v * 0.8) for v in wall))
+
+        def volume(cc, fr: float, dp: float, zb: float, h: float, ground: bool) -> None:
+            """Walls (a ground-floor band when `ground`), roof and parapet of one box of the building."""
+            sides = [(f, lat, fr, dp), (-f, -lat, fr, dp), (lat, -f, dp, fr), (-lat, f, dp, fr)]
+            for n, right, width, dist in sides:
+                fc = cc + n * dist / 2
+                gh = 4.5 if ground else 0.0
+                if ground:
+                    mb.face(fc + np.array([0, 0, zb + gh / 2]), n, right, width / 2, gh / 2, ground_tex, bid,
+                            CLS["building"], (width / 3.0, 1.0))
+                uh = h - gh
+                if uh > 0:
+                    mb.face(fc + np.array([0, 0, zb + gh + uh / 2]), n, right, width / 2, uh / 2, up, bid,
+                            CLS["building"], (width / 3.0, uh / 3.5))
+            mb.face(cc + np.array([0, 0, zb + h]), np.array([0, 0, 1.0]), -lat, fr / 2, dp / 2, tex["roof"], bid,
+                    CLS["building"], (fr / 4.0, dp / 4.0))
+            # a parapet rim makes roofs read as roofs from above
+            for n, right, width, dist in sides:
+                pc = cc + n * (dist / 2 - 0.15)
+                mb.box(pc[0], pc[1], zb + h, math.degrees(math.atan2(n[1], n[0])), width, 0.3, 0.6, rim, bid,
+                       CLS["building"])
+
+        # tall buildings on wide lots: a two-floor podium (the shops) with a set-back tower on it
+        tower = floors >= 6 and frontage > 14 and depth > 12 and r.random() < 0.45
+        if tower:
+            podium_h = 8.0
+            sf, ss, sb = float(r.uniform(2, 4)), float(r.uniform(1.5, 3)), float(r.uniform(0, 2))
+            volume(c, frontage, depth, z0, podium_h, True)
+            c_top = c - f * (sf - sb) / 2
+            fr_top, dp_top = frontage - 2 * ss, depth - sf - sb
+            volume(c_top, fr_top, dp_top, z0 + podium_h, height - podium_h, False)
+            self.objects[bid - 1].attrs["podium"] = True
+        else:
+            volume(c, frontage, depth, z0, height, True)
+            c_top, fr_top, dp_top = c, frontage, depth
         top = z0 + height
-        mb.face(c + np.array([0, 0, top]), np.array([0, 0, 1.0]), -lat, frontage / 2, depth / 2, tex["roof"], bid,
-                CLS["building"], (frontage / 4.0, depth / 4.0))
-        # parapet rim and rooftop plant make roofs read as roofs from above
-        for n, right, width, dist in sides:
-            pc = c + n * (dist / 2 - 0.15)
-            mb.box(pc[0], pc[1], top, math.degrees(math.atan2(n[1], n[0])), width, 0.3, 0.6,
-                   self.atlas.solid(tuple(int(v * 0.8) for v in wall)), bid, CLS["building"])
-        for _ in range(int(r.integers(0, 4))):
-            ox, oy = r.uniform(-0.3, 0.3) * frontage, r.uniform(-0.3, 0.3) * depth
-            p = c + lat * ox + f * oy
+        for _ in range(int(r.integers(0, 4))):  # rooftop plant
+            ox, oy = r.uniform(-0.3, 0.3) * fr_top, r.uniform(-0.3, 0.3) * dp_top
+            p = c_top + lat * ox + f * oy
             mb.box(p[0], p[1], top, yaw, float(r.uniform(1.5, 3)), float(r.uniform(1.5, 3)), float(r.uniform(1, 2)),
                    tex["metal"], bid, CLS["building"])
+        top_front = c_top + f * dp_top / 2
         front_c = c + f * depth / 2
         if commercial:
             self._shops(bid, front_c, f, lat, frontage, yaw)
         else:
             self._wall_extras(bid, front_c, f, lat, frontage, yaw)
         if named and name:
-            sw = min(frontage * 0.7, 2.0 + 0.7 * len(name))
+            sw = min(fr_top * 0.7, 2.0 + 0.7 * len(name))
             bg = self.pick(["white", "blue", "red", "black"])
             fg = (250, 250, 250) if bg != "white" else (30, 40, 120)
             img = T.signboard(name.upper(), T.color(bg), fg, sw, 1.6, px_per_m=40, logo=False)
             sid = self.new("sign", name=name, color=bg, orientation="flat", mount="wall", parent=bid, facing=yaw)
-            p = front_c + f * 0.15
+            p = top_front + f * 0.15
             mb.box(p[0], p[1], top - 2.2, yaw, sw, 0.3, 1.6, {"front": self.atlas.add(img), "all": self.atlas.solid(T.color(bg))},
                    sid, CLS["sign"], bottom=True)
         if floors >= 4 and r.random() < 0.25:
             # on the street facade above the shops: neighbours hide side walls
             n = f
-            pc = c + n * (depth / 2 + 0.2) + lat * float(r.uniform(-0.2, 0.2) * frontage)
+            pc = top_front + n * 0.2 + lat * float(r.uniform(-0.2, 0.2) * fr_top)
             title, sub = self.pick(BILLBOARD_TITLES)
-            bw, bh = min(frontage * 0.6, 10.0), min(5.0, (height - 6) * 0.6)
+            bw, bh = min(fr_top * 0.6, 10.0), min(5.0, (height - (8.0 if tower else 0.0) - 6) * 0.6)
             if bh > 2:
                 img = T.poster_art(r, title, sub, bw, bh, px_per_m=24)
                 oid = self.new("billboard", name=title, color=None, mount="wall", parent=bid,
@@ -514,11 +534,11 @@ class CityBuilder:
             title, sub = self.pick(BILLBOARD_TITLES)
             img = T.poster_art(r, title, sub, 8, 3.5, px_per_m=24)
             oid = self.new("billboard", name=title, mount="roof", parent=bid, facing=yaw, text=f"{title} {sub}")
-            p = c + f * (depth / 2 - 1.5)
-            mb.box(p[0], p[1], top + 1.2, yaw, min(8.0, frontage * 0.8), 0.3, 3.5,
+            p = top_front - f * 1.5
+            mb.box(p[0], p[1], top + 1.2, yaw, min(8.0, fr_top * 0.8), 0.3, 3.5,
                    {"front": self.atlas.add(img), "all": tex["metal"]}, oid, CLS["billboard"], bottom=True)
             for s_ in (-1, 1):
-                q = p + lat * s_ * min(3.0, frontage * 0.3)
+                q = p + lat * s_ * min(3.0, fr_top * 0.3)
                 mb.prism(q[0], q[1], top, top + 1.2, 0.12, tex["metal"], oid, CLS["billboard"], sides=4)
 
     def _shops(self, bid: int, front_c, f, lat, frontage: float, yaw: float) -> None:
