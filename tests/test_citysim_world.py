@@ -156,3 +156,15 @@ def test_look_command_writes_pngs_and_names_bad_input(tmp_path, capsys):
     assert main(["render", "--scene", "1", "--pose", "0,0", "--out", str(tmp_path)]) == 2
     assert main(["render", "--scene", "9", "--out", str(tmp_path)]) == 2
     assert "valid: 1, 2, 3, 4, 5, 6" in capsys.readouterr().err
+
+
+def test_shadows_only_darken_lit_surfaces():
+    city = build_city("2", 0)
+    pose = Pose(0, 0, 15, 45, -40)
+    plain = Renderer(city, SMALL).render(pose)
+    shaded = Renderer(city, SMALL, shadows=True).render(pose)
+    for a, b in zip(plain[1:], shaded[1:]):
+        assert a.tobytes() == b.tobytes()  # depth and ids do not depend on lighting
+    darker = shaded[0].astype(int).sum(2) < plain[0].astype(int).sum(2)
+    assert 0.01 < darker.mean() < 0.8  # some of the ground lies in building shadows, not all of it
+    assert np.all(shaded[0].astype(int).sum(2) <= plain[0].astype(int).sum(2))

@@ -5,4 +5,5 @@ height: 480
 min_target_pixels: 50
 clearance: 0.5
 seed: ${seed}
+shadows: false
 threads: 0

@@ -4,7 +4,8 @@ One Open3D `RaycastingScene.cast_rays` call per frame; everything after it is nu
 over per-triangle tables prepared once per city: the affine map from the hit's barycentric
 coordinates to atlas pixels (textures, repeated tiles), the Lambertian shade of the triangle
 under the sun, its instance and class ids. The sky is a gradient on the ray elevation, and a
-light haze blends distant surfaces toward the horizon colour.
+light haze blends distant surfaces toward the horizon colour. Optional sun shadows cast one
+occlusion ray per lit pixel.
 """
 from __future__ import annotations
 
@@ -52,6 +53,9 @@ class _Tables:
         mh = np.where(th & (th - 1) == 0, th - 1, 0xFFFF)
         ti[:n, 7] = (mw | (mh << 16)).astype(np.int32)
         self.tab = tab
+        self.normal = np.zeros((n + 1, 3), np.float32)
+        self.normal[:n] = A[:, 10:13]
+        self.ambient16 = np.uint16(round(AMBIENT * 256))
         shade = np.clip(AMBIENT + DIFFUSE * np.maximum(0.0, A[:, 10:13] @ SUN), 0.0, 1.15)
         self.shade = np.zeros(n + 1, np.uint16)  # fixed point, 256 = 1.0
         self.shade[:n] = np.round(shade * 256).astype(np.uint16)
@@ -80,11 +84,13 @@ def tables(city: City) -> _Tables:
 class Renderer:
     """Renders one city with one camera; `nthreads` 0 lets Open3D use every core."""
 
-    def __init__(self, city: City, intrinsics: Optional[Intrinsics] = None, nthreads: int = 0, haze: bool = True):
+    def __init__(self, city: City, intrinsics: Optional[Intrinsics] = None, nthreads: int = 0, haze: bool = True,
+                 shadows: bool = False):
         self.city = city
         self.intr = intrinsics or Intrinsics()
         self.nthreads = int(nthreads)
         self.haze = haze
+        self.shadows = shadows
         self.t = tables(city)
         i = self.intr
         v, u = np.mgrid[0:i.height, 0:i.width]
@@ -133,7 +139,10 @@ class Renderer:
         q += s
         q += mi[:, 6]
         col = tb.atlas_flat[q].astype(np.uint16)
-        col *= tb.shade[prim][:, None]
+        shade = tb.shade[prim]
+        if self.shadows:
+            shade[self._in_shadow(t, prim)] = tb.ambient16
+        col *= shade[:, None]
         col >>= 8
         miss = np.flatnonzero(prim == tb.n)
         if len(ground):
@@ -164,6 +173,24 @@ class Renderer:
             sem[ground] = tb.ground_cls
         H, W = i.height, i.width
         return rgb.reshape(H, W, 3), depth.reshape(H, W), inst.reshape(H, W), sem.reshape(H, W)
+
+    def _in_shadow(self, t: np.ndarray, prim: np.ndarray) -> np.ndarray:
+        """Pixels (flat indices) whose surface point sees no sun: one occlusion ray each toward it."""
+        import open3d as o3d
+
+        tb = self.t
+        lit = np.flatnonzero((prim < tb.n) & (tb.shade[prim] > tb.ambient16))
+        if len(lit) == 0:
+            return lit
+        d = self._rays[lit, 3:6]
+        nrm = tb.normal[prim[lit]]
+        # start a little off the surface, on the side the camera sees
+        side = np.where(np.sum(nrm * d, axis=1) > 0, -1.0, 1.0).astype(np.float32)[:, None]
+        rays = np.empty((len(lit), 6), np.float32)
+        rays[:, 0:3] = self._rays[lit, 0:3] + d * t[lit, None] + nrm * (0.02 * side)
+        rays[:, 3:6] = SUN.astype(np.float32)
+        occ = self.city.raycasting_scene.test_occlusions(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
+        return lit[occ.numpy().astype(bool)]
 
     def instance(self, pose: Pose) -> np.ndarray:
         """The instance image alone (what the oracle needs)."""
@@ -266,8 +293,8 @@ def close_up_pose(city: City, object_id: int) -> Pose:
     return best[1]
 
 
-def target_image(city: City, object_id: int, width: int = 640, height: int = 480) -> np.ndarray:
+def target_image(city: City, object_id: int, width: int = 640, height: int = 480, shadows: bool = False) -> np.ndarray:
     """A close-up RGB view of the object with some context around it (like the CityAVOS target images)."""
     pose = close_up_pose(city, object_id)
-    rgb, _, _, _ = Renderer(city, Intrinsics().scaled(width, height)).render(pose)
+    rgb, _, _, _ = Renderer(city, Intrinsics().scaled(width, height), shadows=shadows).render(pose)
     return rgb

@@ -25,6 +25,7 @@ class CitySimConfig:
     min_target_pixels: int = 50  # oracle: unoccluded target pixels needed (at width x height) for "visible"
     clearance: float = 0.5  # metres a move must keep from every surface, else it is refused as a collision
     seed: int = 0  # scene seed for citysim tasks whose scene_seed is null
+    shadows: bool = False  # cast sun shadows (one more ray per lit pixel, about 1.6x the frame time)
     threads: int = result_neutral(0)  # ray-casting threads (0: all cores)
 
 
@@ -74,7 +75,7 @@ class CitySim(Simulator):
         city = build_city(str(task.scene.scene_id), task_seed(task, self.cfg.seed))
         if self.city is not city:
             self.city = city
-            self.renderer = Renderer(city, self.intr, nthreads=self.cfg.threads)
+            self.renderer = Renderer(city, self.intr, nthreads=self.cfg.threads, shadows=self.cfg.shadows)
         self.task = task
         sc = task.scene
         finite = np.all(np.isfinite([sc.x_min, sc.x_max, sc.y_min, sc.y_max, sc.z_min, sc.z_max]))
