@@ -44,6 +44,7 @@ NOTABLE = ("parking lot", "lawn", "building", "shop", "billboard", "bus station"
            "vending machine", "fire hydrant", "bench", "pavilion", "cabinet", "tree", "car", "police car",
            "truck", "jeep", "railing", "sign", "poster")
 GROUND_Z = -0.03  # height of the open fields around the generated area (an analytic plane)
+MOVE_CHUNK = 20000  # segments per batch in City.moves_blocked
 NEAR_M = 8.0  # footprint gap below which two objects are "near" each other
 
 SHOP_TYPES = {
@@ -160,6 +161,9 @@ class City:
         n = len(P0)
         if n == 0:
             return np.zeros(0, bool)
+        if n > MOVE_CHUNK:  # bounded memory: the distance samples are n x k points
+            return np.concatenate([self.moves_blocked(P0[i:i + MOVE_CHUNK], P1[i:i + MOVE_CHUNK], clearance)
+                                   for i in range(0, n, MOVE_CHUNK)])
         seg = P1 - P0
         length = np.linalg.norm(seg, axis=1)
         rc = self.raycasting_scene
