@@ -44,6 +44,7 @@ NOTABLE = ("parking lot", "lawn", "building", "shop", "billboard", "bus station"
            "vending machine", "fire hydrant", "bench", "pavilion", "cabinet", "tree", "car", "police car",
            "truck", "jeep", "railing", "sign", "poster")
 GROUND_Z = -0.03  # height of the open fields around the generated area (an analytic plane)
+COMPASS = ("east", "north-east", "north", "north-west", "west", "south-west", "south", "south-east")  # ENU yaw / 45
 MOVE_CHUNK = 20000  # segments per batch in City.moves_blocked
 NEAR_M = 8.0  # footprint gap below which two objects are "near" each other
 
@@ -1183,6 +1184,7 @@ class CityBuilder:
                                         and o.id != self.outskirts)
             if "facing" in o.attrs and o.attrs["facing"] is not None:
                 o.attrs["facing"] = float(((o.attrs["facing"] + 180.0) % 360.0) - 180.0)
+                o.attrs["facing_dir"] = COMPASS[int(round(o.attrs["facing"] / 45.0)) % 8]
         self._near()
         city = City(s, 0, self.objects, V, F, A, I, self.atlas.finish())
         city.outskirts_id = self.outskirts or -1
