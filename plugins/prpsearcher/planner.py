@@ -18,6 +18,9 @@ from avos_core.queries import FALLBACKS, Advice, PlanningQuery
 from avos_core.types import Action, Decision, Observation, Pose, TaskView
 
 from plugins.prpsearcher import dumps
+
+INVERSE = {Action.TURN_LEFT: Action.TURN_RIGHT, Action.TURN_RIGHT: Action.TURN_LEFT, Action.GO_LEFT: Action.GO_RIGHT,
+           Action.GO_RIGHT: Action.GO_LEFT, Action.GO_UP: Action.GO_DOWN, Action.GO_DOWN: Action.GO_UP}
 from plugins.prpsearcher.common import timed
 
 
@@ -41,7 +44,7 @@ class PlannerConfig:
     predict_width: int = 48  # width of the predicted depth images for candidate moves
     clearance: float = 2.0  # metres kept from known obstacles when checking a move
     fallback: str = "stop"  # answer after failed re-asks: stop (reference), exploitation, exploration, forward
-    goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped
+    goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped (also after 2 back-and-forth advices)
     dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
 
 
@@ -70,7 +73,7 @@ class PRPPlanner(Planner):
         memory.uncertainty = UncertaintyMap(grid, self.cfg.attenuation, alpha, s.step_x)
         memory.blocked = set()
         memory.last = None
-        memory.goal, memory.goal_steps = None, 0
+        memory.goal, memory.goal_steps, memory.goal_flips = None, 0, 0
         memory.advice_log = []
         memory.counters["N_theta"] += 0
 
@@ -180,12 +183,20 @@ class PRPPlanner(Planner):
         else:
             memory.goal_steps = 0
         memory.goal = goal
-        if memory.goal_steps > self.cfg.goal_patience:
+        last = memory.last[1] if memory.last is not None else None
+        # never advise undoing the last move: turning back and forth sees nothing new
+        towards = [a for a in feasible if a is not INVERSE.get(last)] or feasible
+        advice = action_toward(obs.pose, goal, self.task.scene, towards)
+        if memory.goal_steps > 0 and last is not None and INVERSE.get(advice) is last:
+            memory.goal_flips += 1  # the advice undoes the last move: the goal cannot be approached from here
+        if memory.goal_steps == 0:
+            memory.goal_flips = 0
+        if memory.goal_steps > self.cfg.goal_patience or memory.goal_flips >= 2:
             cog.recognise(cells[members])  # unreachable or never seen up close: give it up
             memory.counters["goals_abandoned"] += 1
-            memory.goal, memory.goal_steps = None, 0
+            memory.goal, memory.goal_steps, memory.goal_flips = None, 0, 0
             return self._exploitation(obs, memory, feasible)
-        return Advice(action_toward(obs.pose, goal, self.task.scene, feasible), float(top))
+        return Advice(advice, float(top))
 
     # -- the step -------------------------------------------------------------------------------
     def plan(self, obs: Observation, memory: Memory) -> Decision:
