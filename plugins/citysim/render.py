@@ -127,7 +127,8 @@ class Renderer:
         i, tb = self.intr, self.t
         ans, t, prim, ground = self._hits(pose)
         uv = ans["primitive_uvs"].numpy()
-        m = tb.tab[prim]
+        # np.take along axis 0 is several times faster than fancy indexing for row gathers
+        m = np.take(tb.tab, prim, axis=0)
         mi = m.view(np.int32)
         b1, b2 = uv[:, 0], uv[:, 1]
         s = (m[:, 0] + b1 * m[:, 1] + b2 * m[:, 2]).astype(np.int32)  # >= 0, so truncation is floor
@@ -138,8 +139,8 @@ class Renderer:
         q *= tb.atlas_w
         q += s
         q += mi[:, 6]
-        col = tb.atlas_flat[q].astype(np.uint16)
-        shade = tb.shade[prim]
+        col = np.take(tb.atlas_flat, q, axis=0).astype(np.uint16)
+        shade = np.take(tb.shade, prim)
         if self.shadows:
             shade[self._in_shadow(t, prim)] = tb.ambient16
         col *= shade[:, None]
@@ -166,8 +167,8 @@ class Renderer:
             dz = np.clip(self._rays[sky, 5] / self.ray_norm[sky], 0.0, 1.0)[:, None] ** 0.6
             rgb[sky] = (SKY_HORIZON * (1.0 - dz) + SKY_TOP * dz).astype(np.uint8)
         depth = np.minimum(t, MAX_DEPTH).astype(np.float32)
-        inst = tb.inst[prim]
-        sem = tb.cls[prim]
+        inst = np.take(tb.inst, prim)
+        sem = np.take(tb.cls, prim)
         if len(ground):
             inst[ground] = tb.ground_id
             sem[ground] = tb.ground_cls
@@ -179,7 +180,7 @@ class Renderer:
         import open3d as o3d
 
         tb = self.t
-        lit = np.flatnonzero((prim < tb.n) & (tb.shade[prim] > tb.ambient16))
+        lit = np.flatnonzero((prim < tb.n) & (np.take(tb.shade, prim) > tb.ambient16))
         if len(lit) == 0:
             return lit
         d = self._rays[lit, 3:6]
@@ -195,7 +196,7 @@ class Renderer:
     def instance(self, pose: Pose) -> np.ndarray:
         """The instance image alone (what the oracle needs)."""
         _, _, prim, ground = self._hits(pose)
-        inst = self.t.inst[prim]
+        inst = np.take(self.t.inst, prim)
         inst[ground] = self.t.ground_id
         return inst.reshape(self.intr.height, self.intr.width)
 
