@@ -57,30 +57,38 @@ def render_depth(points: np.ndarray, size: float, pose: Pose, intr: Intrinsics, 
                  max_splat: int = 4) -> np.ndarray:
     """A planar depth image (at `intr`'s resolution) of cubes of edge `size` centred on `points`.
 
-    Each cube is splatted as a square of its projected size (capped at `max_splat` pixels
-    radius) into a z-buffer; empty pixels read `max_depth` (nothing known there). Used to
-    predict what a pose would see from the agent's own occupancy map.
+    Each cube covers a square of its projected half-size r (rounded, capped at `max_splat`
+    pixels). Cubes are z-buffered per radius class with one `np.minimum.at` pass, then each
+    class's image is min-filtered (eroded) with a (2r+1) square and the classes are combined:
+    the same result as splatting every square, at the cost of one pass over the points. Empty
+    pixels read `max_depth` (nothing known there). Used to predict what a pose would see from
+    the agent's own occupancy map.
     """
-    img = np.full(intr.height * intr.width, max_depth, np.float64)
+    import cv2
+
+    h, w = intr.height, intr.width
+    img = np.full((h, w), max_depth, np.float32)
     if len(points) == 0:
-        return img.reshape(intr.height, intr.width)
+        return img.astype(np.float64)
     u, v, z = project(points, pose, intr)
-    front = (z > 0.1) & (z < max_depth)
     half = size / 2.0
-    r = np.ceil(intr.fx * half / np.maximum(z, 1e-3)).astype(np.int64)
-    ok = front & (u > -r) & (u < intr.width + r) & (v > -r) & (v < intr.height + r)
-    u, v, zz, r = u[ok].astype(np.int64), v[ok].astype(np.int64), np.maximum(z[ok] - half, 0.1), np.minimum(r[ok], max_splat)
-    for rad in range(0, max_splat + 1):
-        sel = r == rad if rad < max_splat else r >= rad
-        if not np.any(sel):
-            continue
-        us, vs, zs = u[sel], v[sel], zz[sel]
-        for dv in range(-rad, rad + 1):
-            for du in range(-rad, rad + 1):
-                uu, vv = us + du, vs + dv
-                inb = (uu >= 0) & (uu < intr.width) & (vv >= 0) & (vv < intr.height)
-                np.minimum.at(img, vv[inb] * intr.width + uu[inb], zs[inb])
-    return img.reshape(intr.height, intr.width)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.minimum(np.floor(intr.fx * half / np.maximum(z, 1e-3) + 0.5), max_splat)
+    ok = (z > 0.1) & (z < max_depth) & (u > -r - 1) & (u < w + r + 1) & (v > -r - 1) & (v < h + r + 1)
+    u, v, r = np.floor(u[ok]).astype(np.int64), np.floor(v[ok]).astype(np.int64), r[ok].astype(np.int64)
+    zz = np.maximum(z[ok] - half, 0.1).astype(np.float32)
+    for rad in np.unique(r):
+        sel = r == rad
+        # pad by the radius so squares centred just outside the image still reach into it
+        pad = int(rad)
+        buf = np.full((h + 2 * pad, w + 2 * pad), max_depth, np.float32)
+        uu, vv = u[sel] + pad, v[sel] + pad
+        inb = (uu >= 0) & (uu < w + 2 * pad) & (vv >= 0) & (vv < h + 2 * pad)
+        np.minimum.at(buf.reshape(-1), vv[inb] * (w + 2 * pad) + uu[inb], zz[sel][inb])
+        if pad:
+            buf = cv2.erode(buf, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8))
+        np.minimum(img, buf[pad:pad + h, pad:pad + w], out=img)
+    return img.astype(np.float64)
 
 
 def min_pool(depth: np.ndarray, factor: int) -> np.ndarray:

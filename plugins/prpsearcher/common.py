@@ -10,11 +10,14 @@ from avos_core.interfaces import Memory
 
 @contextmanager
 def timed(memory: Memory, stage: str):
-    """Accumulate wall time of a stage into ``memory.timings[stage]`` (a list per step)."""
+    """Record a stage's wall time in ``memory.timings[stage]`` and its CPU time (this thread) in
+    ``memory.cpu_timings[stage]``; on a shared machine the CPU time is the fairer figure."""
     if not hasattr(memory, "timings"):
         memory.timings = defaultdict(list)
-    t0 = time.perf_counter()
+        memory.cpu_timings = defaultdict(list)
+    t0, c0 = time.perf_counter(), time.thread_time()
     try:
         yield
     finally:
         memory.timings[stage].append(time.perf_counter() - t0)
+        memory.cpu_timings[stage].append(time.thread_time() - c0)

@@ -34,7 +34,7 @@ class PerceiverConfig:
     count_background: bool = False  # False: argmax over E_s only (paper eq. 5); True: undetected pixels vote too
     occupancy_cell: float = 2.0  # occupancy voxel size, metres
     occupancy_stride: int = 4  # pixels per occupied-hit sample
-    free_stride: int = 16  # pixels per free-space ray
+    free_stride: int = 24  # pixels per free-space ray
     max_candidates: int = 8  # candidate regions passed to the planning query (most attractive, then largest)
 
 

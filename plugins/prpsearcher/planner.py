@@ -42,6 +42,7 @@ class PlannerConfig:
     uncertainty_cell_z: Optional[float] = None  # uncertainty cell height; None: the scene's z_interval
     view_range: Optional[float] = None  # metres a view reaches; None: the observation's depth clip
     predict_width: int = 48  # width of the predicted depth images for candidate moves
+    reward_stride: int = 2  # candidate rewards sum over every n-th cell column in x and y, scaled by n^2 (1: all cells)
     clearance: float = 2.0  # metres kept from known obstacles when checking a move
     fallback: str = "stop"  # answer after failed re-asks: stop (reference), exploitation, exploration, forward
     goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped (also after 2 back-and-forth advices)
@@ -138,6 +139,10 @@ class PRPPlanner(Planner):
         reach = self._range(obs) + max(s.step_x, s.step_z)
         flat = U.grid.cells_within(obs.pose.position, reach)
         flat = flat[U.values[flat].max(axis=1) > 1e-3]
+        k = self.cfg.reward_stride
+        if k > 1:  # every k-th column of cells in x and y (all heights): the argmax needs a sample, not the sum
+            ij = U.grid.unflat(flat)
+            flat = flat[(ij[:, 0] % k == 0) & (ij[:, 1] % k == 0)]
         centres = U.grid.center(flat)
         occ = memory.occupancy.occupied_centers()
         if len(occ):
@@ -147,7 +152,7 @@ class PRPPlanner(Planner):
             r = self._reward(predict(obs.pose, a, s), obs, memory, flat, centres, occ, intr)
             if r > best_r:
                 best, best_r = a, r
-        frac = best_r / U.initial_total
+        frac = best_r * k * k / U.initial_total if k > 1 else best_r / U.initial_total
         memory.last_reward_fraction = frac
         if best is None or frac <= self.cfg.theta:
             return None
