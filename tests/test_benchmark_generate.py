@@ -161,3 +161,12 @@ def test_a_nonempty_output_folder_is_refused(tmp_path):
     (tmp_path / "x").write_text("keep me")
     with pytest.raises(AvosError, match="not empty"):
         generate(size=48, out=tmp_path, scenes=["1"], workers=1, progress=False)
+
+
+def test_subset_alone_equals_the_full_benchmarks_subset(cached_file, tmp_path):
+    generate(size=48, seed=0, out=tmp_path / "sub", subset_only=True, scenes=["1"], workers=1, progress=False)
+    full_dir, sub_dir = cached_file.parent, tmp_path / "sub"
+    (sub_file,) = sub_dir.glob("target_information_*.json")
+    assert sub_file.read_bytes() == (full_dir / sub_file.name).read_bytes()
+    for img in (sub_dir / "target_image").rglob("*.png"):
+        assert img.read_bytes() == (full_dir / img.relative_to(sub_dir)).read_bytes()

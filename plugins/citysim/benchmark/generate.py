@@ -23,7 +23,7 @@ from avos_core.errors import AvosError
 from avos_core.images import write_png
 from avos_core.types import Intrinsics, Pose
 
-from plugins.citysim.benchmark.lattice import OPPOSITE, YAWS, Lattice, count_actions, shortest_path
+from plugins.citysim.benchmark.lattice import YAWS, Lattice, count_actions, shortest_path
 from plugins.citysim.benchmark.plan import (GENERATOR_VERSION, SUBSET_FRACTION, TaskSpec, derive_seed, fallbacks, plan,
                                             stratified_subset)
 from plugins.citysim.benchmark.visibility import VisibleCounter
@@ -121,8 +121,8 @@ class CityContext:
             unsure = dist <= half + self.params.clearance + 0.05
             if unsure.any():
                 res[unsure] = np.asarray(self.city.moves_blocked(P0[unsure], P1[unsure], self.params.clearance), np.int8)
+            # only this direction: the swept test is not exactly symmetric at its ends
             self.edges[S[todo], K[todo]] = res
-            self.edges[T[todo], OPPOSITE[K[todo]]] = res
             state = self.edges[S, K]
         return state == 1
 
@@ -159,10 +159,19 @@ class CityContext:
             self.visible[key] = self.counter.visible(pose, obj, self.params.min_target_pixels)
         return self.visible[key]
 
+    @staticmethod
+    def target_pos(obj) -> np.ndarray:
+        """The target position as the task file states it (the runner measures distances to this)."""
+        return np.round(np.asarray(obj.center, float), 3)
+
+    def radius(self) -> float:
+        # a hair inside the radius: the simulator's poses carry the rounding of cos/sin
+        return self.params.success_radius - 1e-6
+
     def near_nodes(self, obj) -> np.ndarray:
         """Free lattice nodes within the success radius of the target, nearest first."""
-        d = np.linalg.norm(self.lattice.positions - np.asarray(obj.center, float), axis=1)
-        near = np.flatnonzero(self.free & (d <= self.params.success_radius))
+        d = np.linalg.norm(self.lattice.positions - self.target_pos(obj), axis=1)
+        near = np.flatnonzero(self.free & (d <= self.radius()))
         return near[np.argsort(d[near], kind="stable")]
 
     def viable(self, obj) -> bool:
@@ -172,8 +181,7 @@ class CityContext:
         return self._viable[obj.id]
 
     def goal_test(self, obj):
-        target = np.asarray(obj.center, float)
-        r = self.params.success_radius
+        target, r = self.target_pos(obj), self.radius()
 
         def test(nodes: np.ndarray) -> Optional[tuple[int, float]]:
             d = np.linalg.norm(self.lattice.positions[nodes] - target, axis=1)
@@ -238,7 +246,7 @@ class CityContext:
             rec = {
                 "mission_id": str(spec.index + 1), "scene_id": spec.scene_id, "mission_grade": GRADE[spec.difficulty],
                 "initial_pos": [float(p[0]), float(p[1]), float(p[2]), self.params.camera_pitch, 0.0, yaw],
-                "target_pos": [round(float(v), 3) for v in obj.center], "target_text": text,
+                "target_pos": [float(v) for v in self.target_pos(obj)], "target_text": text,
                 "target_image_path": self.image_name(obj.id), "category": spec.category,
                 "difficulty": spec.difficulty, "optimal_path_length": round(res.length, 3),
                 "scene_seed": self.scene_seed, "distractor_ids": [int(t) for t in twins], "target_id": int(obj.id),
