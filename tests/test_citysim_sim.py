@@ -128,3 +128,16 @@ def test_bad_config_is_a_one_line_error():
         make_sim(clearance=-1.0)
     with pytest.raises(AvosError, match="valid keys"):
         make_sim(colour=1)
+
+
+def test_open_air_early_out_agrees_with_the_full_sweep():
+    city = build_city("1", 0)
+    s = city.scene
+    rng = np.random.default_rng(0)
+    n = 3000
+    P0 = np.stack([rng.uniform(s.x_min, s.x_max, n), rng.uniform(s.y_min, s.y_max, n), rng.uniform(1, s.z_max, n)], 1)
+    ang = rng.integers(0, 4, n) * np.pi / 2
+    P1 = P0 + np.stack([10 * np.cos(ang), 10 * np.sin(ang), rng.choice([-5.0, 0.0, 5.0], n)], 1)
+    fast = city.moves_blocked(P0, P1, 0.5)
+    assert 0.05 < fast.mean() < 0.95
+    assert np.array_equal(fast, city._swept(P0, P1, 0.5))

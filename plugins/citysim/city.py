@@ -151,9 +151,11 @@ class City:
     def moves_blocked(self, P0, P1, clearance: float) -> np.ndarray:
         """(N,) bool: does the straight move P0[i] -> P1[i] pass within `clearance` of any surface?
 
-        A ray along each segment catches any crossing exactly; distance queries at points spaced
-        clearance / 2 along it catch near misses (a surface closer than clearance - clearance / 4
-        to the path is always found). Bounds are the simulator's business, not this test's.
+        Segments whose middle is farther from every surface than half their length plus the
+        clearance are clear at once. For the others, a ray along the segment catches any crossing
+        exactly, and distance queries at points spaced clearance / 2 along it catch near misses
+        (a surface closer than clearance - clearance / 4 to the path is always found). Bounds
+        are the simulator's business, not this test's.
         """
         import open3d as o3d
 
@@ -165,6 +167,24 @@ class City:
         if n > MOVE_CHUNK:  # bounded memory: the distance samples are n x k points
             return np.concatenate([self.moves_blocked(P0[i:i + MOVE_CHUNK], P1[i:i + MOVE_CHUNK], clearance)
                                    for i in range(0, n, MOVE_CHUNK)])
+        seg = P1 - P0
+        length = np.linalg.norm(seg, axis=1)
+        rc = self.raycasting_scene
+        # exact early-out: a segment lies inside the ball of radius length / 2 around its middle,
+        # so when the nearest surface is farther than that plus the clearance, nothing is near it
+        mid = ((P0 + P1) / 2).astype(np.float32)
+        near = rc.compute_distance(o3d.core.Tensor(mid)).numpy() < length / 2 + clearance
+        if not np.all(near):
+            out = np.zeros(n, bool)
+            if np.any(near):
+                out[near] = self._swept(P0[near], P1[near], clearance)
+            return out
+        return self._swept(P0, P1, clearance)
+
+    def _swept(self, P0: np.ndarray, P1: np.ndarray, clearance: float) -> np.ndarray:
+        import open3d as o3d
+
+        n = len(P0)
         seg = P1 - P0
         length = np.linalg.norm(seg, axis=1)
         rc = self.raycasting_scene
