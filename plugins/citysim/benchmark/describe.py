@@ -118,7 +118,7 @@ def subject(o) -> str:
     a = o.attrs
     if o.cls == "shop":
         kind = a.get("shop_type", "shop")
-        return f"{_article(kind).capitalize()} {kind} named {o.name}" + (f" with a {c} signboard" if c else "")
+        return f"{_article(kind).capitalize()} {kind} named {o.name}" + (f" with {_article(c)} {c} signboard" if c else "")
     if o.cls == "signboard":
         return f"{_article(c or 'sign').capitalize()} {c + ' ' if c else ''}signboard with the words {o.name.upper()}"
     if o.cls == "sign":
