@@ -21,7 +21,7 @@ import numpy as np
 from avos_core.config import RunnerConfig
 from avos_core.errors import AvosError
 from avos_core.images import write_png
-from avos_core.types import Intrinsics, Pose
+from avos_core.types import CATEGORIES, DIFFICULTIES, Intrinsics, Pose
 
 from plugins.citysim.benchmark.lattice import YAWS, Lattice, count_actions, shortest_path
 from plugins.citysim.benchmark.plan import (GENERATOR_VERSION, SUBSET_FRACTION, TaskSpec, derive_seed, fallbacks, plan,
@@ -361,19 +361,26 @@ def generate(size: int = 2420, seed: int = 0, out: Path | str = "cityavos_citysi
     files[f"target_information_{len(subset)}.json"] = [records[i] for i in sorted(records) if i in subset_ids]
     for name, recs in files.items():
         _dump(out / name, recs)
+    # records arrive in completion order, which varies between runs: everything written is sorted
+    ordered = [records[i] for i in sorted(records)]
     report = {
         "generator_version": GENERATOR_VERSION, "size": size, "seed": seed, "subset_only": subset_only,
         "scenes": sorted(scenes) if scenes else "all",
         "subset_fraction": SUBSET_FRACTION, "params": params.__dict__, "n_tasks": len(records),
         "regenerated": regenerated, "moved_to_another_city": sum(1 for v in hops.values() if v),
         "failed_attempts": dict(sorted(fails.items())),
-        "files": sorted(files), "difficulty": dict(Counter(r["difficulty"] for r in records.values())),
-        "category": dict(Counter(r["category"] for r in records.values())),
-        "scene": dict(sorted(Counter(r["scene_id"] for r in records.values()).items())),
-        "optimal_path_length_mean": round(float(np.mean([r["optimal_path_length"] for r in records.values()])), 3),
+        "files": sorted(files), "difficulty": _counts(ordered, "difficulty", DIFFICULTIES),
+        "category": _counts(ordered, "category", CATEGORIES),
+        "scene": _counts(ordered, "scene_id", sorted({r["scene_id"] for r in ordered}, key=int)),
+        "optimal_path_length_mean": round(float(np.mean([r["optimal_path_length"] for r in ordered])), 3),
     }
     _dump(out / "generation_report.json", report)
     return report
+
+
+def _counts(records: list[dict], key: str, order) -> dict[str, int]:
+    c = Counter(r[key] for r in records)
+    return {k: c[k] for k in order if c[k]}
 
 
 class _Progress:
