@@ -169,8 +169,18 @@ class GtSegmenter(Segmenter):
         if not keep:
             return Detections.empty(h, w)
         sel = ids[keep]
-        masks = seg.instance[None, :, :] == sel[:, None, None]
-        rows, cols = masks.any(axis=2), masks.any(axis=1)
+        lut = np.full(len(counts_all), -1, np.int64)
+        lut[sel] = np.arange(len(sel))
+        lab = np.full(h * w, -1, np.int64)
+        lab[pix] = lut[inst[pix]]
+        lab = lab.reshape(h, w)
+        masks = lab[None, :, :] == np.arange(len(sel))[:, None, None]
+        # boxes from one pass over the labelled pixels, not one pass per mask
+        yy, xx = np.nonzero(lab >= 0)
+        rows = np.zeros((len(sel), h), bool)
+        cols = np.zeros((len(sel), w), bool)
+        rows[lab[yy, xx], yy] = True
+        cols[lab[yy, xx], xx] = True
         boxes = np.stack([cols.argmax(1), rows.argmax(1), w - cols[:, ::-1].argmax(1), h - rows[:, ::-1].argmax(1)],
                          axis=1).astype(np.float64)
         scores = np.clip(1.0 - 0.5 * p_miss[keep] - 0.3 * p_conf[keep], 0.05, 1.0)

@@ -46,6 +46,7 @@ class PlannerConfig:
     clearance: float = 2.0  # metres kept from known obstacles when checking a move
     fallback: str = "stop"  # answer after failed re-asks: stop (reference), exploitation, exploration, forward
     goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped (also after 2 back-and-forth advices)
+    revisit_window: int = 6  # exploitation never advises a move back to a pose of this many last steps (0: off)
     dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
 
 
@@ -189,8 +190,10 @@ class PRPPlanner(Planner):
             memory.goal_steps = 0
         memory.goal = goal
         last = memory.last[1] if memory.last is not None else None
-        # never advise undoing the last move: turning back and forth sees nothing new
-        towards = [a for a in feasible if a is not INVERSE.get(last)] or feasible
+        # never advise a move back to a pose of the last few steps: cycling sees nothing new
+        recent = {self._key(p) for p in memory.trajectory[-self.cfg.revisit_window - 1:-1]}
+        towards = [a for a in feasible if self._key(predict(obs.pose, a, self.task.scene)) not in recent]
+        towards = [a for a in towards if a is not INVERSE.get(last)] or feasible
         advice = action_toward(obs.pose, goal, self.task.scene, towards)
         if memory.goal_steps > 0 and last is not None and INVERSE.get(advice) is last:
             memory.goal_flips += 1  # the advice undoes the last move: the goal cannot be approached from here
