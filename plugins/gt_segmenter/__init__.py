@@ -134,7 +134,7 @@ class GtSegmenter(Segmenter):
                 prompt_of.setdefault(c, pr)
         if not prompt_of:
             return Detections.empty(h, w)
-        inst = seg.instance.reshape(-1).astype(np.int64)
+        inst = seg.instance.reshape(-1)
         valid = inst >= 0
         # bincount over instance ids (small non-negative ints) is much cheaper than a sort
         counts_all = np.bincount(inst[valid], minlength=1)
@@ -169,18 +169,19 @@ class GtSegmenter(Segmenter):
         if not keep:
             return Detections.empty(h, w)
         sel = ids[keep]
-        lut = np.full(len(counts_all), -1, np.int64)
+        lut = np.full(len(counts_all), -1, np.int16)  # int16 labels: a quarter of the bytes to compare per mask
         lut[sel] = np.arange(len(sel))
-        lab = np.full(h * w, -1, np.int64)
+        lab = np.full(h * w, -1, np.int16)
         lab[pix] = lut[inst[pix]]
         lab = lab.reshape(h, w)
-        masks = lab[None, :, :] == np.arange(len(sel))[:, None, None]
+        masks = lab[None, :, :] == np.arange(len(sel), dtype=np.int16)[:, None, None]
         # boxes from one pass over the labelled pixels, not one pass per mask
-        yy, xx = np.nonzero(lab >= 0)
-        rows = np.zeros((len(sel), h), bool)
-        cols = np.zeros((len(sel), w), bool)
-        rows[lab[yy, xx], yy] = True
-        cols[lab[yy, xx], xx] = True
+        lp = lab.reshape(-1)[pix].astype(np.int64)
+        keep_px = lp >= 0
+        lp, p_in = lp[keep_px], pix[keep_px]
+        n = len(sel)
+        rows = np.bincount(lp * h + p_in // w, minlength=n * h).reshape(n, h) > 0
+        cols = np.bincount(lp * w + p_in % w, minlength=n * w).reshape(n, w) > 0
         boxes = np.stack([cols.argmax(1), rows.argmax(1), w - cols[:, ::-1].argmax(1), h - rows[:, ::-1].argmax(1)],
                          axis=1).astype(np.float64)
         scores = np.clip(1.0 - 0.5 * p_miss[keep] - 0.3 * p_conf[keep], 0.05, 1.0)

@@ -103,7 +103,7 @@ class PRPPerceiver(Perceiver):
         """Detections as candidate regions: most attractive label first, then largest."""
         if len(det) == 0:
             return []
-        areas = det.masks.reshape(len(det), -1).sum(axis=1)
+        areas = np.count_nonzero(det.masks.reshape(len(det), -1), axis=1)
         attr = np.array([attraction.get(lbl, 0.0) for lbl in det.labels])
         out = []
         for i in np.lexsort((-areas, -attr))[: self.cfg.max_candidates]:
