@@ -6,7 +6,6 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from sklearn.cluster import DBSCAN
 
 from avos_core.errors import AvosError
 from avos_core.geometry import segment_blocked
@@ -174,6 +173,8 @@ class PRPPlanner(Planner):
         coarse, inverse, weight = np.unique(idx // f, axis=0, return_inverse=True, return_counts=True)
         inverse = inverse.reshape(-1)
         if int(weight.sum()) >= self.cfg.dbscan_min_samples:
+            from sklearn.cluster import DBSCAN  # here, not at import: sklearn costs ~2 s to import per process
+
             labels = DBSCAN(eps=self.cfg.dbscan_eps, min_samples=self.cfg.dbscan_min_samples).fit(
                 coarse.astype(np.float64), sample_weight=weight).labels_
         else:
