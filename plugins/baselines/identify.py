@@ -1,13 +1,13 @@
-"""The shared stop rule: the same typed target-identification query PRPSearcher uses."""
+"""Identification candidates; the stop rule itself is the core's `avos_core.identify.identify_target`."""
 from __future__ import annotations
 
 from typing import Optional
 
 import numpy as np
 
-from avos_core.interfaces import Memory
-from avos_core.queries import Candidate, TargetIdentificationQuery
-from avos_core.types import Detections, Observation, TaskView
+from avos_core.identify import identify_target  # noqa: F401  (re-exported for the planners)
+from avos_core.queries import Candidate
+from avos_core.types import Detections, Observation
 
 
 def candidates_from(det: Optional[Detections], obs: Observation, classes: set[str], limit: int) -> list[Candidate]:
@@ -26,14 +26,3 @@ def candidates_from(det: Optional[Detections], obs: Observation, classes: set[st
         out.append(Candidate(tuple(float(b) for b in det.boxes[i]), det.labels[i], float(det.scores[i]),
                              float(np.median(d)) if len(d) else None, det.masks[i]))
     return out
-
-
-def identify_target(llm, obs: Observation, task: TaskView, target_image: np.ndarray, memory: Memory) -> bool:
-    """Ask whether the target is in the current view; counts the calls and positive answers."""
-    cands = list(getattr(memory, "candidates", []))
-    q = TargetIdentificationQuery(task.target_text, obs.rgb, target_image, task.category, cands)
-    ans = llm.ask(q, memory.counters)
-    memory.counters["identify_queries"] += 1
-    if ans.identified:
-        memory.counters["identified"] += 1
-    return bool(ans.identified)
