@@ -69,6 +69,7 @@ def summarize(sweep_dir: Path, extra: list[str] | None = None, console=None) -> 
             console.print(f"[yellow]missing: {m}[/]")
     from avos_core import plugins
 
+    plugins.load_plugins()  # avos-summarize runs without the CLI, so plugins' summary hooks load here
     plugins.pm.hook.summarize_sweep(sweep_dir=sweep_dir, runs=summary["runs"])
     return summary
 

@@ -35,7 +35,9 @@ def test_table_is_in_paper_order_with_human_first_and_missing_runs_named(tmp_pat
     assert (tmp_path / "main_table.png").stat().st_size > 1000
 
 
-def test_kendall_tau():
-    assert table.kendall_tau(["a", "b", "c"], ["a", "b", "c"]) == 1.0
-    assert table.kendall_tau(["a", "b", "c"], ["c", "b", "a"]) == -1.0
-    assert math.isnan(table.kendall_tau(["a"], ["a"]))
+def test_kendall_tau_counts_ties_as_neither():
+    assert table.kendall_tau({"a": 3, "b": 2, "c": 1}, {"a": 30, "b": 20, "c": 10}) == 1.0
+    assert table.kendall_tau({"a": 3, "b": 2, "c": 1}, {"a": 1, "b": 2, "c": 3}) == -1.0
+    assert table.kendall_tau({"a": 0, "b": 0, "c": 0}, {"a": 1, "b": 2, "c": 3}) == 0.0
+    assert math.isnan(table.kendall_tau({"a": 1}, {"a": 1}))
+    assert table.sr_order([("re", 0.0), ("fbe", 0.0), ("stmr", 5.0)]) == "STMR (5.0) > RE (0.0) = FBE (0.0)"

@@ -9,6 +9,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from avos_core import metrics as M
 
 # agent name -> row label, in the paper's Table 2 order (VLFM is not in the paper)
@@ -74,22 +76,27 @@ def rows(runs: list[dict[str, Any]]) -> tuple[list[tuple[str, dict[str, Any]]], 
 
 
 def sr_order(pairs: list[tuple[str, float]]) -> str:
-    return " > ".join(f"{ROWS.get(a, a)} ({v:.1f})" for a, v in sorted(pairs, key=lambda p: -p[1]))
+    """Methods by SR, best first; equal SRs are joined with "=" ."""
+    ranked = sorted(pairs, key=lambda p: -p[1])
+    out = ""
+    for k, (a, v) in enumerate(ranked):
+        if k:
+            out += " = " if abs(v - ranked[k - 1][1]) < 1e-9 else " > "
+        out += f"{ROWS.get(a, a)} ({v:.1f})"
+    return out
 
 
-def kendall_tau(a: list[str], b: list[str]) -> float:
-    """Rank agreement of two orderings of the same items (1: same order, -1: reversed)."""
+def kendall_tau(a: dict[str, float], b: dict[str, float]) -> float:
+    """Rank agreement of two scorings of the methods in both (1: same order, -1: reversed; ties count 0)."""
     common = [x for x in a if x in b]
     n = len(common)
     if n < 2:
         return float("nan")
-    pa = {x: i for i, x in enumerate(common)}
-    pb = {x: i for i, x in enumerate([x for x in b if x in common])}
-    s = 0
+    s = 0.0
     for i in range(n):
         for j in range(i + 1, n):
             x, y = common[i], common[j]
-            s += 1 if (pa[x] - pa[y]) * (pb[x] - pb[y]) > 0 else -1
+            s += float(np.sign(a[x] - a[y]) * np.sign(b[x] - b[y]))
     return s / (n * (n - 1) / 2)
 
 
@@ -100,8 +107,7 @@ def write(sweep_dir: Path, runs: list[dict[str, Any]]) -> dict[str, Any]:
             if r.get("metrics") and r["metrics"]["groups"]["total"].get("SR") is not None]
     paper = [(a, PAPER[a][0]) for a, _ in ours if a in PAPER]
     ours_in_paper = [(a, v) for a, v in ours if a in PAPER]
-    tau = kendall_tau([a for a, _ in sorted(ours_in_paper, key=lambda p: -p[1])],
-                      [a for a, _ in sorted(paper, key=lambda p: -p[1])])
+    tau = kendall_tau(dict(ours_in_paper), dict(paper))
     md += ["## SR ordering", "", f"- ours: {sr_order(ours)}", f"- paper (EmbodiedCity, GPT-4o): {sr_order(paper)}",
            f"- Kendall tau over the methods in both: {tau:.2f}", "",
            "## Paper, Total columns", "", "| Method | SR | MSS | SPL | NE |", "|---|---|---|---|---|"]
