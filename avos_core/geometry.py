@@ -40,3 +40,24 @@ def segment_blocked(points: np.ndarray, start: np.ndarray, end: np.ndarray, clea
     t = np.clip((rel @ seg) / length2, 0.0, 1.0) if length2 > 0 else np.zeros(len(points))
     closest = start + t[:, None] * seg
     return bool(np.any(np.sum((points - closest) ** 2, axis=1) < clearance * clearance))
+
+
+def region_range(depth: np.ndarray, intr: Intrinsics, mask: np.ndarray, max_depth: float = 100.0,
+                 stride: int = 2) -> float | None:
+    """Median straight-line distance (metres) from the camera to the valid pixels of `mask`.
+
+    Planar depth understates how far an object off the optical axis is (by up to 1/cos 45 deg at
+    the image edge), and success is judged on straight-line distance, so targets are judged by range.
+    """
+    v, u = np.nonzero(mask[::stride, ::stride])
+    if len(v) == 0:
+        v, u = np.nonzero(mask)
+        stride = 1
+    v, u = v * stride, u * stride
+    d = depth[v, u].astype(np.float64)
+    ok = np.isfinite(d) & (d > 0) & (d < max_depth - 1e-3)
+    if not ok.any():
+        return None
+    x = (u[ok] + 0.5 - intr.cx) / intr.fx
+    y = (v[ok] + 0.5 - intr.cy) / intr.fy
+    return float(np.median(d[ok] * np.sqrt(1.0 + x * x + y * y)))

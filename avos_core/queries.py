@@ -94,7 +94,7 @@ class Candidate:
     box: tuple[float, float, float, float]  # x0, y0, x1, y1 pixels
     label: str
     score: float = 1.0
-    distance: Optional[float] = None  # median depth of the region, metres (the agent's own sensor)
+    distance: Optional[float] = None  # median range to the region, metres (the agent's own depth sensor)
     mask: Optional[np.ndarray] = None  # HxW bool
 
     def describe(self) -> str:

@@ -5,13 +5,14 @@ from typing import Optional
 
 import numpy as np
 
+from avos_core.geometry import region_range
 from avos_core.identify import identify_target  # noqa: F401  (re-exported for the planners)
 from avos_core.queries import Candidate
 from avos_core.types import Detections, Observation
 
 
 def candidates_from(det: Optional[Detections], obs: Observation, classes: set[str], limit: int) -> list[Candidate]:
-    """The `limit` largest detections of `classes`, with their median depth from the agent's own sensor."""
+    """The `limit` largest detections of `classes`, with their median range from the agent's own depth sensor."""
     if det is None or len(det) == 0 or limit <= 0:
         return []
     keep = [i for i, lbl in enumerate(det.labels) if lbl in classes]
@@ -21,8 +22,6 @@ def candidates_from(det: Optional[Detections], obs: Observation, classes: set[st
     out = []
     for j in np.argsort(-areas, kind="stable")[:limit]:
         i = keep[int(j)]
-        d = obs.depth[det.masks[i]]
-        d = d[np.isfinite(d) & (d < obs.max_depth - 1e-3)]
         out.append(Candidate(tuple(float(b) for b in det.boxes[i]), det.labels[i], float(det.scores[i]),
-                             float(np.median(d)) if len(d) else None, det.masks[i]))
+                             region_range(obs.depth, obs.intrinsics, det.masks[i], obs.max_depth), det.masks[i]))
     return out

@@ -36,7 +36,7 @@ class OfflineConfig:
     seed: int = 0  # seeds every random choice (with the task id and step the query carries)
     identify_threshold: float = 0.6  # confidence needed to call the target identified
     min_region_fraction: float = 0.0003  # a candidate smaller than this share of the view is trusted less
-    confirm_distance: float = 20.0  # metres; farther candidates are never confirmed (look-alikes from afar)
+    confirm_distance: float = 20.0  # metres of range; farther candidates are never confirmed (look-alikes from afar)
     target_crop: float = 0.6  # central share of the target image taken as the target's appearance
     colour_weight: float = 0.7  # weight of the colour histogram vs ORB local features
     default_action: str = "forward"  # when no advice is taken: forward (Go Forward if feasible) or random

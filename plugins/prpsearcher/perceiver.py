@@ -8,7 +8,7 @@ from typing import Optional
 import numpy as np
 
 from avos_core.errors import AvosError
-from avos_core.geometry import backproject
+from avos_core.geometry import backproject, region_range
 from avos_core.interfaces import Memory, Perceiver
 from avos_core.maps import OccupancyMap, SemanticMap, VoxelGrid
 from avos_core.queries import Candidate, RelatedSemanticsQuery
@@ -107,12 +107,8 @@ class PRPPerceiver(Perceiver):
         attr = np.array([attraction.get(lbl, 0.0) for lbl in det.labels])
         out = []
         for i in np.lexsort((-areas, -attr))[: self.cfg.max_candidates]:
-            d = obs.depth[::2, ::2][det.masks[i][::2, ::2]]
-            if len(d) == 0:
-                d = obs.depth[det.masks[i]]
-            d = d[d < obs.max_depth - 1e-3]
             out.append(Candidate(tuple(float(v) for v in det.boxes[i]), det.labels[i], float(det.scores[i]),
-                                 float(np.median(d)) if len(d) else None, det.masks[i]))
+                                 region_range(obs.depth, obs.intrinsics, det.masks[i], obs.max_depth), det.masks[i]))
         return out
 
     def finish(self, memory: Memory) -> None:
