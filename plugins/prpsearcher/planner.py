@@ -45,7 +45,7 @@ class PlannerConfig:
     clearance: float = 2.0  # metres kept from known obstacles when checking a move
     fallback: str = "stop"  # answer after failed re-asks: stop (reference), exploitation, exploration, forward
     goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped (also after 2 back-and-forth advices)
-    revisit_window: int = 6  # exploitation never advises a move back to a pose of this many last steps (0: off)
+    revisit_window: int = 16  # exploitation never advises a move back to a pose of this many last steps (0: off)
     dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
 
 
