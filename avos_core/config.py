@@ -18,9 +18,14 @@ from omegaconf.errors import OmegaConfBaseException
 
 from avos_core import plugins
 from avos_core.errors import AvosError
-from avos_core.interfaces import LLM, Agent, Segmenter, Stage
+from avos_core.interfaces import LLM, Agent, Segmenter, Stage, check_choices
 
 PROTOCOLS = ("strict", "reference")
+
+
+def one_of(default: Any, choices: Any, *, affects_results: bool = True) -> Any:
+    """A dataclass field whose value must be one of `choices`; every component checks it on construction."""
+    return field(default=default, metadata={"choices": tuple(choices), "affects_results": affects_results})
 
 
 def result_neutral(default: Any = dataclasses.MISSING, *, default_factory: Any = dataclasses.MISSING) -> Any:
@@ -78,12 +83,14 @@ def validate(kind: str, node: Any, where: str) -> tuple[type, Any]:
     schema = _with_name(cls.Config, cls.name)
     try:
         merged = OmegaConf.merge(OmegaConf.structured(schema), data)
-        return cls, OmegaConf.to_object(merged)
+        obj = OmegaConf.to_object(merged)
     except OmegaConfBaseException as exc:
         key = getattr(exc, "full_key", None) or getattr(exc, "key", None) or "?"
         valid = ", ".join(f.name for f in dataclasses.fields(schema))
         msg = str(exc).splitlines()[0]
         raise AvosError(f"invalid config {where}.{key}: {msg} (valid keys of {kind} {name!r}: {valid})") from None
+    check_choices(obj, where)
+    return cls, obj
 
 
 def build(kind: str, node: Any, where: str, **deps: Any) -> Any:

@@ -9,10 +9,12 @@ see the Simulator: what an agent knows arrives in its `TaskView` and its `Observ
 from __future__ import annotations
 
 import abc
+import dataclasses
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any, ClassVar, Iterable, Optional, Sequence
 
+from avos_core.errors import AvosError
 from avos_core.types import Action, Decision, Detections, Observation, StepOutcome, Task, TaskView
 
 
@@ -29,6 +31,19 @@ class Component:
 
     def __init__(self, cfg: Any):
         self.cfg = cfg
+        # built without the config validation (tests, notebooks): still refuse a bad choice
+        check_choices(cfg, next((k for k, base in KINDS.items() if isinstance(self, base)), self.name))
+
+
+def check_choices(cfg: Any, where: str) -> None:
+    """Fields declared with `avos_core.config.one_of` must hold one of their choices."""
+    if not dataclasses.is_dataclass(cfg):
+        return
+    for f in dataclasses.fields(cfg):
+        choices = f.metadata.get("choices")
+        value = getattr(cfg, f.name)
+        if choices and value not in choices:
+            raise AvosError(f"invalid config {where}.{f.name}={value!r}; valid: {', '.join(map(str, choices))}")
 
 
 class Simulator(Component, abc.ABC):

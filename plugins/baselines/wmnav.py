@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from avos_core.baseline_queries import DirectionScoreQuery, WMNavPlanQuery
+from avos_core.config import one_of
 from avos_core.errors import AvosError
 from avos_core.interfaces import Memory, Reasoner
 from avos_core.maps.value import ValueMap
@@ -33,8 +34,8 @@ def sector_names(columns: int, rows: int) -> list[str]:
 class CuriosityConfig:
     """Options of the WMNav curiosity-map reasoner."""
 
-    sectors: int = 3  # the view is cut into this many columns (1 to 5)
-    rows: int = 2  # ... and this many rows (1 to 3); each sector is scored 0-10, rows let the map tell above from below
+    sectors: int = one_of(3, COLUMN_NAMES)  # the view is cut into this many columns (1 to 5)
+    rows: int = one_of(2, ROW_NAMES)  # ... and this many rows (1 to 3); each sector is scored 0-10, rows let the map tell above from below
     init_value: float = 10.0  # curiosity of a voxel never scored (WMNav: high, so unseen space attracts)
 
 
@@ -46,10 +47,6 @@ class CuriosityReasoner(Reasoner):
 
     def __init__(self, cfg, llm=None, segmenter=None):
         super().__init__(cfg, llm, segmenter)
-        if cfg.sectors not in COLUMN_NAMES:
-            raise AvosError(f"invalid config agent.reasoner.sectors={cfg.sectors}; valid: 1 to 5")
-        if cfg.rows not in ROW_NAMES:
-            raise AvosError(f"invalid config agent.reasoner.rows={cfg.rows}; valid: 1 to 3")
 
     def reset(self, task: TaskView, memory: Memory) -> None:
         self.task = task

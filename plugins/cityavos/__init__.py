@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from avos_core.config import DatasetConfig
+from avos_core.config import DatasetConfig, one_of
 from avos_core.errors import AvosError
 from avos_core.hookspecs import hookimpl
 from avos_core.interfaces import Dataset
@@ -26,8 +26,8 @@ DEGREE_YAWS = (0.0, 90.0, -90.0, 180.0, -180.0)
 class CityAVOSConfig(DatasetConfig):
     """Options of the published CityAVOS dataset."""
 
-    subset: int = 605  # 605 (the paper's evaluation set) or 2420 (every task)
-    subset_from: str = "file"  # for subset 605: file = target_information_605.json; derived = the base tasks of the 2420 file
+    subset: int = one_of(605, SUBSETS)  # 605 (the paper's evaluation set) or 2420 (every task)
+    subset_from: str = one_of("file", SUBSET_SOURCES)  # for subset 605: file = target_information_605.json; derived = the base tasks of the 2420 file
     data_dir: str = ""  # folder with the task files, scenes.json and target_image/; empty = the copy shipped with avos
 
 
@@ -70,10 +70,6 @@ class CityAVOSDataset(Dataset):
 
     def __init__(self, cfg: CityAVOSConfig):
         super().__init__(cfg)
-        if cfg.subset not in SUBSETS:
-            raise AvosError(f"dataset.subset={cfg.subset}; valid: {', '.join(map(str, SUBSETS))}")
-        if cfg.subset_from not in SUBSET_SOURCES:
-            raise AvosError(f"dataset.subset_from={cfg.subset_from!r}; valid: {', '.join(SUBSET_SOURCES)}")
         self.dir = Path(cfg.data_dir).expanduser() if cfg.data_dir else DATA_DIR
         if not self.dir.is_dir():
             raise AvosError(f"dataset.data_dir {self.dir} is not a folder")

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
-from avos_core.config import result_neutral
+from avos_core.config import one_of, result_neutral
 from avos_core.errors import AvosError, BudgetExceeded
 from avos_core.interfaces import LLM
 from avos_core.queries import ParseError, Query
@@ -89,7 +89,7 @@ class LiteLLMConfig:
     max_calls: Optional[int] = result_neutral(None)  # stop the run cleanly after this many HTTP requests
     input_cost_per_token: Optional[float] = result_neutral(None)  # USD; overrides litellm's cost map
     output_cost_per_token: Optional[float] = result_neutral(None)  # USD; overrides litellm's cost map
-    cache: str = result_neutral("on")  # on: read and write; replay: read only, a miss is an error; off
+    cache: str = one_of("on", MODES, affects_results=False)  # on: read and write; replay: read only, a miss is an error; off
     cache_dir: str = result_neutral("")  # "" = $AVOS_LLM_CACHE or ~/.cache/avos/llm
     prompts_dir: str = ""  # a directory searched before conf/prompts/ for <kind>.txt templates
     extra: dict[str, Any] = field(default_factory=dict)  # more litellm.completion arguments (e.g. top_p, seed)
@@ -103,8 +103,6 @@ class LiteLLM(LLM):
 
     def __init__(self, cfg: LiteLLMConfig):
         super().__init__(cfg)
-        if cfg.cache not in MODES:
-            raise AvosError(f"invalid config llm.cache={cfg.cache!r}; valid: {', '.join(MODES)}")
         bad = sorted(set(cfg.extra) & set(_FORBIDDEN_EXTRA))
         if bad:
             raise AvosError(f"llm.extra must not set {', '.join(bad)} (keys come from llm.api_key_env only; "

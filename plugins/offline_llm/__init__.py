@@ -17,6 +17,7 @@ from typing import Any, Optional, Sequence
 import cv2
 import numpy as np
 
+from avos_core.config import one_of
 from avos_core.errors import AvosError
 from avos_core.hookspecs import hookimpl
 from avos_core.interfaces import LLM
@@ -39,7 +40,7 @@ class OfflineConfig:
     confirm_distance: float = 20.0  # metres of range; farther candidates are never confirmed (look-alikes from afar)
     target_crop: float = 0.6  # central share of the target image taken as the target's appearance
     colour_weight: float = 0.7  # weight of the colour histogram vs ORB local features
-    default_action: str = "forward"  # when no advice is taken: forward (Go Forward if feasible) or random
+    default_action: str = one_of("forward", DEFAULT_ACTIONS)  # when no advice is taken: forward (Go Forward if feasible) or random
     mention_attraction: float = 0.8  # attraction of a class the target text mentions ("next to the wall")
     look_alike_attraction: float = 0.6  # attraction of a class that looks like the target's from afar
     context_attraction: float = 0.55  # scale of the table's near-by weights (max 0.8 -> 0.44, below the exploitation threshold)
@@ -54,8 +55,6 @@ class OfflineLLM(LLM):
 
     def __init__(self, cfg: OfflineConfig):
         super().__init__(cfg)
-        if cfg.default_action not in DEFAULT_ACTIONS:
-            raise AvosError(f"invalid llm.default_action={cfg.default_action!r}; valid: {', '.join(DEFAULT_ACTIONS)}")
         if not 0.0 < cfg.target_crop <= 1.0:
             raise AvosError(f"invalid llm.target_crop={cfg.target_crop}; must be in (0, 1]")
         self.vocabulary = CS.CLASSES

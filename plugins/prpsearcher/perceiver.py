@@ -7,6 +7,7 @@ from typing import Optional
 
 import numpy as np
 
+from avos_core.config import one_of
 from avos_core.errors import AvosError
 from avos_core.geometry import backproject, region_range
 from avos_core.interfaces import Memory, Perceiver
@@ -23,7 +24,7 @@ PROMPT_MODES = ("object_centric", "free", "human_design")
 class PerceiverConfig:
     """Options of the PRPSearcher perceiver."""
 
-    prompt_mode: str = "object_centric"  # object_centric (E_s), free (all segmenter classes), human_design (category labels)
+    prompt_mode: str = one_of("object_centric", PROMPT_MODES)  # object_centric (E_s), free (all segmenter classes), human_design (category labels)
     human_design_labels: list[str] = field(default_factory=lambda: list(CATEGORIES))  # prompts of human_design
     min_classes: int = 3  # E_s size asked for
     max_classes: int = 10  # E_s size asked for
@@ -46,8 +47,6 @@ class PRPPerceiver(Perceiver):
 
     def __init__(self, cfg: PerceiverConfig, llm=None, segmenter=None):
         super().__init__(cfg, llm, segmenter)
-        if cfg.prompt_mode not in PROMPT_MODES:
-            raise AvosError(f"invalid agent.perceiver.prompt_mode={cfg.prompt_mode!r}; valid: {', '.join(PROMPT_MODES)}")
 
     def reset(self, task: TaskView, memory: Memory) -> None:
         if self.segmenter is None:

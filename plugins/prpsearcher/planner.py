@@ -7,6 +7,7 @@ from typing import Optional
 
 import numpy as np
 
+from avos_core.config import one_of
 from avos_core.errors import AvosError
 from avos_core.geometry import segment_blocked
 from avos_core.interfaces import Memory, Planner
@@ -34,7 +35,7 @@ class PlannerConfig:
     dbscan_eps: float = 1.0  # DBSCAN radius in cells
     dbscan_min_samples: int = 3  # DBSCAN core size
     max_cluster_cells: int = 3000  # above this many cells at max(C), DBSCAN runs on 2x, 4x, ... coarser voxels
-    attenuation: str = "code"  # code: U *= 1 - exp(-alpha d / step_x) (released code); paper: U *= exp(-paper_alpha d)
+    attenuation: str = one_of("code", ATTENUATIONS)  # code: U *= 1 - exp(-alpha d / step_x) (released code); paper: U *= exp(-paper_alpha d)
     alpha: float = 0.15  # attenuation coefficient of the code formula (per step_x)
     paper_alpha: float = 0.015  # attenuation coefficient of the paper formula (per metre)
     uncertainty_cell_xy: Optional[float] = None  # uncertainty cell, metres; None: the scene's x_interval
@@ -43,7 +44,7 @@ class PlannerConfig:
     predict_width: int = 48  # width of the predicted depth images for candidate moves
     reward_stride: int = 2  # candidate rewards sum over every n-th cell column in x and y, scaled by n^2 (1: all cells)
     clearance: float = 2.0  # metres kept from known obstacles when checking a move
-    fallback: str = "stop"  # answer after failed re-asks: stop (reference), exploitation, exploration, forward
+    fallback: str = one_of("stop", FALLBACKS)  # answer after failed re-asks: stop (reference), exploitation, exploration, forward
     goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped (also after 2 back-and-forth advices)
     revisit_window: int = 16  # exploitation never advises a move back to a pose of this many last steps (0: off)
     dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
@@ -57,10 +58,6 @@ class PRPPlanner(Planner):
 
     def __init__(self, cfg: PlannerConfig, llm=None, segmenter=None):
         super().__init__(cfg, llm, segmenter)
-        if cfg.attenuation not in ATTENUATIONS:
-            raise AvosError(f"invalid agent.planner.attenuation={cfg.attenuation!r}; valid: {', '.join(ATTENUATIONS)}")
-        if cfg.fallback not in FALLBACKS:
-            raise AvosError(f"invalid agent.planner.fallback={cfg.fallback!r}; valid: {', '.join(FALLBACKS)}")
         if cfg.theta < 0:
             raise AvosError(f"invalid agent.planner.theta={cfg.theta}; must be >= 0")
 
