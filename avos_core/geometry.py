@@ -21,13 +21,21 @@ def backproject(depth: np.ndarray, intr: Intrinsics, pose: Pose, stride: int = 1
     Planar depth D(u, v) gives the camera point D * K^-1 [u, v, 1]; the pose's rotation and
     position take it to the world. Pixels at or beyond `max_depth` (sky, clipped) are dropped.
     """
-    v, u, rays = pixel_rays(intr, stride)
-    d = depth[::stride, ::stride][: v.shape[0], : v.shape[1]].astype(np.float64)
+    key = (intr, stride)
+    if key not in _RAYS:
+        if len(_RAYS) >= 8:
+            _RAYS.clear()
+        v, u, rays = pixel_rays(intr, stride)
+        _RAYS[key] = (v.shape, rays.reshape(-1, 3), (v * intr.width + u).astype(np.int64).reshape(-1))
+    shape, rays, pix = _RAYS[key]
+    d = depth[::stride, ::stride][: shape[0], : shape[1]].astype(np.float64).reshape(-1)
     valid = np.isfinite(d) & (d > 0) & (d < max_depth - 1e-3)
     cam = rays[valid] * d[valid][:, None]
     world = cam @ pose.rotation().T + pose.position
-    flat = (v[valid] * intr.width + u[valid]).astype(np.int64)
-    return world, flat
+    return world, pix[valid]
+
+
+_RAYS: dict = {}  # (intrinsics, stride) -> (grid shape, camera rays, flat pixel ids), read-only
 
 
 def segment_blocked(points: np.ndarray, start: np.ndarray, end: np.ndarray, clearance: float) -> bool:

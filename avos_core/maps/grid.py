@@ -19,6 +19,7 @@ class VoxelGrid:
     - `index(points)` -> (N, 3) int64 cell indices (may be out of bounds)
     - `inside(idx)` -> (N,) bool, `flat(idx)` / `unflat(flat)`, `center(flat)` -> (N, 3) world
     - `cells_within(point, radius)` -> flat ids of cells whose centre lies within `radius`
+      (`cells_within_centers` also gives their centres, optionally on every k-th x/y column)
     - `to_open3d(flat, colors)` / `write_ply(path, flat, colors)`
     """
 
@@ -65,10 +66,15 @@ class VoxelGrid:
 
     def inside(self, idx: np.ndarray) -> np.ndarray:
         idx = np.asarray(idx)
-        return np.all((idx >= 0) & (idx < np.array(self.shape)), axis=-1)
+        # per axis on the columns: no (N, 3) temporaries, no reduction over a short axis
+        nx, ny, nz = self.shape
+        i, j, k = idx[..., 0], idx[..., 1], idx[..., 2]
+        return (i >= 0) & (i < nx) & (j >= 0) & (j < ny) & (k >= 0) & (k < nz)
 
     def flat(self, idx: np.ndarray) -> np.ndarray:
-        return np.asarray(idx, np.int64) @ self._strides
+        idx = np.asarray(idx, np.int64)
+        # exact integer arithmetic, several times faster than an int64 matmul with the strides
+        return (idx[..., 0] * self._strides[0] + idx[..., 1] * self._strides[1]) + idx[..., 2]
 
     def unflat(self, flat: np.ndarray) -> np.ndarray:
         return np.stack(np.unravel_index(np.asarray(flat, np.int64), self.shape), axis=-1)
@@ -86,15 +92,33 @@ class VoxelGrid:
 
     def cells_within(self, point: np.ndarray, radius: float) -> np.ndarray:
         """Flat ids of the cells whose centre is within `radius` of `point` (sorted)."""
+        return self.cells_within_centers(point, radius)[0]
+
+    def cells_within_centers(self, point: np.ndarray, radius: float,
+                             xy_stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """`cells_within` and the cells' centres (as `center` gives them), in one pass.
+
+        With `xy_stride` k > 1 only cells whose i and j are multiples of k are kept (the same
+        cells, in the same order, as filtering the full answer on ``i % k == 0 and j % k == 0``).
+        The sphere test is separable: per-axis squared offsets are broadcast over the box of
+        cells instead of building an (N, 3) array of every centre in it.
+        """
         p = np.asarray(point, np.float64)
-        lo = np.clip(np.floor((p - radius - self.origin) / self.cell).astype(int), 0, np.array(self.shape) - 1)
-        hi = np.clip(np.floor((p + radius - self.origin) / self.cell).astype(int), 0, np.array(self.shape) - 1)
+        shape = np.array(self.shape)
+        lo = np.clip(np.floor((p - radius - self.origin) / self.cell).astype(int), 0, shape - 1)
+        hi = np.clip(np.floor((p + radius - self.origin) / self.cell).astype(int), 0, shape - 1)
         axes = [np.arange(lo[a], hi[a] + 1) for a in range(3)]
-        ii, jj, kk = np.meshgrid(*axes, indexing="ij")
-        idx = np.stack([ii.ravel(), jj.ravel(), kk.ravel()], axis=-1)
-        c = self.center_of_index(idx)
-        keep = np.sum((c - p) ** 2, axis=1) <= radius * radius
-        return self.flat(idx[keep])
+        if xy_stride > 1:
+            axes[0] = axes[0][axes[0] % xy_stride == 0]
+            axes[1] = axes[1][axes[1] % xy_stride == 0]
+        cen = [self.origin[a] + (axes[a] + 0.5) * self.cell[a] for a in range(3)]
+        d2 = [(cen[a] - p[a]) ** 2 for a in range(3)]
+        keep = (d2[0][:, None, None] + d2[1][None, :, None]) + d2[2][None, None, :] <= radius * radius
+        ii, jj, kk = np.nonzero(keep)  # row-major order: ascending flat ids
+        i, j, k = axes[0][ii], axes[1][jj], axes[2][kk]
+        flat = (i * self._strides[0] + j * self._strides[1]) + k
+        centers = np.stack([cen[0][ii], cen[1][jj], cen[2][kk]], axis=-1)
+        return flat.astype(np.int64), centers
 
     def to_open3d(self, flat: np.ndarray, colors: Optional[np.ndarray] = None):
         """An Open3D VoxelGrid of the given cells (colours RGB in [0, 1]); needs cubic cells."""

@@ -54,8 +54,13 @@ class OccupancyMap:
             newly = np.unique(flat[self.state[flat] != OCCUPIED])
             self.state[newly] = OCCUPIED
             if len(newly):
-                self._occupied = np.union1d(self._occupied, newly)
-                self._centers = None
+                # newly is sorted and disjoint from _occupied (those cells were not OCCUPIED):
+                # inserting at the sorted positions equals np.union1d, without re-sorting it all,
+                # and the cached centres get the new rows at the same places
+                at = np.searchsorted(self._occupied, newly)
+                self._occupied = np.insert(self._occupied, at, newly)
+                if self._centers is not None:
+                    self._centers = np.insert(self._centers, at, self.grid.center(newly), axis=0)
         self._mark_free(obs, R, pos)
 
     def _mark_free(self, obs: Observation, R: np.ndarray, pos: np.ndarray) -> None:
@@ -74,11 +79,21 @@ class OccupancyMap:
             return
         m = np.arange(n) * step                    # metric distance along each ray
         ok = m[None, :] < stop[:, None]
-        wdir = (rays / norm[:, None]) @ R.T
+        wdir = ((rays / norm[:, None]) @ R.T).T.copy()
         ray_i, samp_i = np.nonzero(ok)
-        pts = pos + wdir[ray_i] * m[samp_i, None]
-        idx = self.grid.index(pts)
-        flat = self.grid.flat(idx[self.grid.inside(idx)])
+        ms = m[samp_i]
+        # per axis, the same arithmetic as grid.index(pos + wdir[ray_i] * m[samp_i, None]),
+        # without (N, 3) temporaries
+        g = self.grid
+        inside = None
+        flat = None
+        for a in range(3):
+            ia = np.floor((pos[a] + wdir[a][ray_i] * ms - g.origin[a]) / g.cell[a]).astype(np.int64)
+            ok_a = (ia >= 0) & (ia < g.shape[a])
+            inside = ok_a if inside is None else inside & ok_a
+            term = ia * int(g._strides[a])
+            flat = term if flat is None else flat + term
+        flat = flat[inside]
         self.state[flat[self.state[flat] == UNKNOWN]] = FREE
 
     def occupied_flat(self) -> np.ndarray:

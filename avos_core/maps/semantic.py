@@ -90,7 +90,8 @@ class SemanticMap:
         width = self.counts.shape[1]
         key, n = np.unique(rows.astype(np.int64) * width + lab, return_counts=True)
         self.counts.reshape(-1)[key] += n.astype(np.int32)
-        touched = np.unique(key // width)
+        rk = key // width  # key is sorted, so its rows are too: unique by neighbour difference
+        touched = rk[np.concatenate(([True], rk[1:] != rk[:-1]))] if len(rk) else rk
         self.row_label[touched] = np.argmax(self.counts[touched], axis=1) - 1
         return self.cells[touched]
 

@@ -16,7 +16,10 @@ from avos_core.types import Intrinsics, Observation, Pose
 
 def project(points: np.ndarray, pose: Pose, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pixel coordinates (u, v) and planar depth z of world points in the camera of `pose`."""
-    cam = (np.asarray(points, np.float64) - pose.position) @ pose.rotation()
+    return _pixels((np.asarray(points, np.float64) - pose.position) @ pose.rotation(), intr)
+
+
+def _pixels(cam: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     z = cam[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         u = intr.fx * cam[:, 0] / z + intr.cx
@@ -25,15 +28,21 @@ def project(points: np.ndarray, pose: Pose, intr: Intrinsics) -> tuple[np.ndarra
 
 
 def visible_in_depth(points: np.ndarray, depth: np.ndarray, intr: Intrinsics, pose: Pose,
-                     max_depth: float = 100.0, margin: float = 0.0, near: float = 0.1) -> np.ndarray:
+                     max_depth: float = 100.0, margin: float = 0.0, near: float = 0.1,
+                     cam: Optional[np.ndarray] = None) -> np.ndarray:
     """Bool mask of the points seen in a depth image taken at `pose` (see module docstring).
 
     `depth` may be smaller than `intr` (a min-pooled or rendered image): pixels are scaled.
+    `cam`: the points already in the camera frame, ``(points - pose.position) @ pose.rotation()``,
+    when the caller has them.
     """
     n = len(points)
     if n == 0:
         return np.zeros(0, bool)
-    u, v, z = project(points, pose, intr)
+    if cam is None:
+        u, v, z = project(points, pose, intr)
+    else:
+        u, v, z = _pixels(cam, intr)
     h, w = depth.shape
     sx, sy = w / intr.width, h / intr.height
     ok = (z > near) & (u >= 0) & (u < intr.width) & (v >= 0) & (v < intr.height) & (z <= max_depth)
@@ -70,14 +79,18 @@ def render_depth(points: np.ndarray, size: float, pose: Pose, intr: Intrinsics, 
     img = np.full((h, w), max_depth, np.float32)
     if len(points) == 0:
         return img.astype(np.float64)
-    u, v, z = project(points, pose, intr)
+    cam = (np.asarray(points, np.float64) - pose.position) @ pose.rotation()
+    # points behind the camera or past the clip first: the rest of the test on the others only
+    front = np.flatnonzero((cam[:, 2] > 0.1) & (cam[:, 2] < max_depth))
+    u, v, z = _pixels(cam[front], intr)
     half = size / 2.0
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.minimum(np.floor(intr.fx * half / np.maximum(z, 1e-3) + 0.5), max_splat)
-    ok = (z > 0.1) & (z < max_depth) & (u > -r - 1) & (u < w + r + 1) & (v > -r - 1) & (v < h + r + 1)
+    ok = (u > -r - 1) & (u < w + r + 1) & (v > -r - 1) & (v < h + r + 1)
     u, v, r = np.floor(u[ok]).astype(np.int64), np.floor(v[ok]).astype(np.int64), r[ok].astype(np.int64)
     zz = np.maximum(z[ok] - half, 0.1).astype(np.float32)
-    for rad in np.unique(r):
+    radii = np.flatnonzero(np.bincount(r)) if len(r) and r.min() >= 0 else np.unique(r)
+    for rad in radii:
         sel = r == rad
         # pad by the radius so squares centred just outside the image still reach into it
         pad = int(rad)

@@ -134,20 +134,44 @@ class GtSegmenter(Segmenter):
                 prompt_of.setdefault(c, pr)
         if not prompt_of:
             return Detections.empty(h, w)
-        inst = seg.instance.reshape(-1)
-        valid = inst >= 0
-        # bincount over instance ids (small non-negative ints) is much cheaper than a sort
-        counts_all = np.bincount(inst[valid], minlength=1)
-        ids = np.flatnonzero(counts_all)
-        if len(ids) == 0:
+        inst2 = seg.instance
+        inst = inst2.reshape(-1)
+        # Run-length encode the instance image along its rows (a few thousand runs for 300 k
+        # pixels): per-instance pixel counts, first pixel (hence class) and bounding box come
+        # from the runs, exactly, instead of from passes over every pixel.
+        starts_mask = np.empty((h, w), bool)
+        starts_mask[:, 0] = True
+        np.not_equal(inst2[:, 1:], inst2[:, :-1], out=starts_mask[:, 1:])
+        starts = np.flatnonzero(starts_mask)
+        run_len = np.diff(starts, append=h * w)
+        run_id = inst[starts]
+        ok = run_id >= 0
+        if not ok.all():
+            starts, run_len, run_id = starts[ok], run_len[ok], run_id[ok]
+        if len(run_id) == 0:
             return Detections.empty(h, w)
+        run_id = run_id.astype(np.int64)
+        # integer run lengths summed in float64: exact (far below 2**53)
+        counts_all = np.bincount(run_id, weights=run_len, minlength=1).astype(np.int64)
+        ids = np.flatnonzero(counts_all)
         counts = counts_all[ids]
-        depth = obs.depth.reshape(-1).astype(np.float64)
-        depth_sum = np.bincount(inst[valid], weights=depth[valid], minlength=len(counts_all))
+        # the mean depth sums the pixels one by one, in pixel order (as bincount over all valid pixels)
+        depth = obs.depth.reshape(-1)  # bincount takes the weights as float64: the same values as astype
+        if len(run_id) == len(ok):  # every pixel belongs to an instance
+            depth_sum = np.bincount(inst, weights=depth, minlength=len(counts_all))
+        else:  # pixels of no instance go to one extra bin, dropped (no compaction of the image)
+            spare = len(counts_all)
+            depth_sum = np.bincount(np.where(inst >= 0, inst, spare), weights=depth, minlength=spare + 1)[:spare]
         med = depth_sum[ids] / counts  # mean depth of the instance's pixels
         first = np.full(len(counts_all), -1, np.int64)
-        pix = np.flatnonzero(valid)
-        first[inst[pix[::-1]]] = pix[::-1]  # any pixel of each instance gives its class
+        first[run_id[::-1]] = starts[::-1]  # an instance's first pixel starts its first run
+        last = np.full(len(counts_all), -1, np.int64)
+        last[run_id] = starts  # and its last run is the last written
+        col0 = starts % w
+        x0 = np.full(len(counts_all), w, np.int64)
+        np.minimum.at(x0, run_id, col0)
+        x1 = np.zeros(len(counts_all), np.int64)
+        np.maximum.at(x1, run_id, col0 + run_len)  # runs never cross a row end
         sem = seg.semantic.reshape(-1)[first[ids]]
         u = self._uniforms(ids, obs)
         p_miss = self._ramp(med, self.cfg.miss_near, self.cfg.miss_far)
@@ -169,21 +193,13 @@ class GtSegmenter(Segmenter):
         if not keep:
             return Detections.empty(h, w)
         sel = ids[keep]
-        lut = np.full(len(counts_all), -1, np.int16)  # int16 labels: a quarter of the bytes to compare per mask
-        lut[sel] = np.arange(len(sel))
-        lab = np.full(h * w, -1, np.int16)
-        lab[pix] = lut[inst[pix]]
-        lab = lab.reshape(h, w)
-        masks = lab[None, :, :] == np.arange(len(sel), dtype=np.int16)[:, None, None]
-        # boxes from one pass over the labelled pixels, not one pass per mask
-        lp = lab.reshape(-1)[pix].astype(np.int64)
-        keep_px = lp >= 0
-        lp, p_in = lp[keep_px], pix[keep_px]
         n = len(sel)
-        rows = np.bincount(lp * h + p_in // w, minlength=n * h).reshape(n, h) > 0
-        cols = np.bincount(lp * w + p_in % w, minlength=n * w).reshape(n, w) > 0
-        boxes = np.stack([cols.argmax(1), rows.argmax(1), w - cols[:, ::-1].argmax(1), h - rows[:, ::-1].argmax(1)],
-                         axis=1).astype(np.float64)
+        lut = np.full(len(counts_all) + 1, -1, np.int8 if n < 127 else np.int16)  # narrow labels: fewer bytes per mask
+        lut[sel + 1] = np.arange(n)
+        lab = np.take(lut, inst2 + 1, mode="clip")  # pixels of no instance (id < 0) read lut[0] = -1
+        masks = lab[None, :, :] == np.arange(n, dtype=lab.dtype)[:, None, None]
+        # boxes from the runs: [first col, first row, last col + 1, last row + 1]
+        boxes = np.stack([x0[sel], first[sel] // w, x1[sel], last[sel] // w + 1], axis=1).astype(np.float64)
         scores = np.clip(1.0 - 0.5 * p_miss[keep] - 0.3 * p_conf[keep], 0.05, 1.0)
         return Detections(masks, boxes, labels, scores)
 

@@ -50,6 +50,80 @@ class PlannerConfig:
     dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
 
 
+def dbscan_lattice(coords: np.ndarray, weight: np.ndarray, eps: float, min_samples: float) -> Optional[np.ndarray]:
+    """The labels of sklearn's ``DBSCAN(eps, min_samples).fit(coords, sample_weight=weight)`` for
+    distinct points on the integer lattice (voxel indices), or None when they are not.
+
+    The same clustering, numbered the same way, without the neighbour-tree machinery (a few ms
+    per call): neighbours are the lattice offsets within `eps` (found by key lookup), core
+    points have neighbour weight >= `min_samples`, clusters are the connected components of
+    core points numbered in the order of their lowest-index core point (the order sklearn's
+    scan starts them), and a border point joins the lowest-numbered cluster among its core
+    neighbours (the first to reach it). Equal to sklearn's labels on randomised lattices
+    (eps 1 to 2, weighted and not); None (use sklearn) for large `eps`, where the offsets multiply.
+    """
+    X = np.asarray(coords)
+    n = len(X)
+    if n == 0 or X.ndim != 2 or not np.array_equal(X, np.round(X)):
+        return None
+    r = int(np.floor(eps)) + 1
+    rng_ = np.arange(-r, r + 1)
+    off = np.stack(np.meshgrid(*([rng_] * X.shape[1]), indexing="ij"), -1).reshape(-1, X.shape[1])
+    k = np.sum(off * off, axis=1)
+    a, b = np.sqrt(k.astype(np.float64)) <= eps, k <= eps * eps
+    if not np.array_equal(a, b):
+        return None
+    off = off[a & (k > 0)]
+    if len(off) > 64:
+        return None
+    Xi = X.astype(np.int64)
+    lo = Xi.min(axis=0) - r
+    span = Xi.max(axis=0) + r - lo + 1
+    strides = np.cumprod(np.concatenate(([1], span[::-1][:-1])))[::-1]
+    keys = (Xi - lo) @ strides
+    order = np.argsort(keys, kind="stable")
+    sk = keys[order]
+    if np.any(sk[1:] == sk[:-1]):
+        return None  # duplicate points
+    nb = np.full((n, len(off)), -1, np.int64)
+    for j, o in enumerate(off):  # a handful of lattice offsets, each vectorised over all points
+        q = keys + int(o @ strides)
+        pos = np.minimum(np.searchsorted(sk, q), n - 1)
+        hit = sk[pos] == q
+        nb[hit, j] = order[pos[hit]]
+    w = np.asarray(weight, np.float64)
+    has = nb >= 0
+    n_nb = w + np.where(has, w[np.maximum(nb, 0)], 0.0).sum(axis=1)
+    core = n_nb >= min_samples
+    labels = np.full(n, -1, np.intp)
+    if not core.any():
+        return labels
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    ii = np.repeat(np.arange(n), len(off))[has.reshape(-1)]
+    jj = nb[has]
+    e = core[ii] & core[jj]
+    g = coo_matrix((np.ones(int(e.sum()), np.int8), (ii[e], jj[e])), shape=(n, n))
+    _, comp = connected_components(g, directed=False)
+    cidx = np.flatnonzero(core)
+    first = np.full(comp.max() + 1, n, np.int64)
+    np.minimum.at(first, comp[cidx], cidx)
+    # clusters are numbered in the order of their lowest-index core point (sklearn's scan order)
+    used = np.flatnonzero(first < n)
+    num = np.full(comp.max() + 1, -1, np.int64)
+    num[used[np.argsort(first[used], kind="stable")]] = np.arange(len(used))
+    labels[cidx] = num[comp[cidx]]
+    # a border point joins the lowest-numbered cluster among its core neighbours (the first to reach it)
+    border = np.flatnonzero(~core)
+    if len(border):
+        nbb = nb[border]
+        lab_nb = np.where((nbb >= 0) & core[np.maximum(nbb, 0)], labels[np.maximum(nbb, 0)], np.iinfo(np.int64).max)
+        m = lab_nb.min(axis=1)
+        ok = m != np.iinfo(np.int64).max
+        labels[border[ok]] = m[ok]
+    return labels
+
+
 class PRPPlanner(Planner):
     """E-E balanced planning with the IPT prompt."""
 
@@ -81,25 +155,50 @@ class PRPPlanner(Planner):
 
     def _observe_uncertainty(self, obs: Observation, memory: Memory) -> None:
         U = memory.uncertainty
-        flat = U.grid.cells_within(obs.pose.position, self._range(obs))
-        c = U.grid.center(flat)
+        flat, c = U.grid.cells_within_centers(obs.pose.position, self._range(obs))
         vis = visible_in_observation(c, obs, 0.5 * float(np.linalg.norm(U.grid.cell)))
         U.observe(flat[vis], obs.pose.position)
 
     def _reward(self, pose: Pose, obs: Observation, memory: Memory, flat: np.ndarray, centres: np.ndarray,
-                occ: np.ndarray, intr) -> float:
-        """Eq. 12 for a predicted pose: faces its predicted view would see, occluded only by known-occupied voxels."""
+                occ: np.ndarray, intr, near_cache: Optional[dict] = None) -> float:
+        """Eq. 12 for a predicted pose: faces its predicted view would see, occluded only by known-occupied voxels.
+
+        `near_cache` (one dict per step) keeps the cells within range of each predicted position:
+        the two turns share the UAV's own position.
+        """
         U = memory.uncertainty
         rng = self._range(obs)
-        near = np.sum((centres - pose.position) ** 2, axis=1) <= rng * rng
-        flat, c = flat[near], centres[near]
-        u, v, z = project(c, pose, obs.intrinsics)
-        inview = (z > 0.1) & (u >= 0) & (u < obs.intrinsics.width) & (v >= 0) & (v < obs.intrinsics.height)
-        flat, c = flat[inview], c[inview]
+        key = pose.position.tobytes()
+        if near_cache is not None and key in near_cache:
+            flat, c = near_cache[key]
+        else:
+            if near_cache is not None:  # the centres by column, once per step
+                cols = near_cache.get("columns")
+                if cols is None:
+                    cols = near_cache["columns"] = np.ascontiguousarray(centres.T)
+                p = pose.position
+                # the same sum as np.sum(..., axis=1), term by term in the same order
+                d2 = ((cols[0] - p[0]) ** 2 + (cols[1] - p[1]) ** 2) + (cols[2] - p[2]) ** 2
+                near = np.flatnonzero(d2 <= rng * rng)
+            else:
+                near = np.sum((centres - pose.position) ** 2, axis=1) <= rng * rng
+            flat, c = flat[near], centres[near]
+            if near_cache is not None:
+                near_cache[key] = (flat, c)
+        # camera-frame coordinates once: project() and visible_in_depth() would each compute them
+        # (row by row the same numbers, so the subset taken below equals recomputing it)
+        cam = (c - pose.position) @ pose.rotation()
+        z = cam[:, 2]
+        fi = obs.intrinsics
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = fi.fx * cam[:, 0] / z + fi.cx
+            v = fi.fy * cam[:, 1] / z + fi.cy
+        inview = (z > 0.1) & (u >= 0) & (u < fi.width) & (v >= 0) & (v < fi.height)
+        flat, c, cam = flat[inview], c[inview], cam[inview]
         if len(flat) == 0:
             return 0.0
         depth = render_depth(occ, float(memory.occupancy.grid.cell.max()), pose, intr, rng, max_splat=3)
-        vis = visible_in_depth(c, depth, intr, pose, rng, 0.5 * float(np.linalg.norm(U.grid.cell)))
+        vis = visible_in_depth(c, depth, intr, pose, rng, 0.5 * float(np.linalg.norm(U.grid.cell)), cam=cam)
         return U.reduction(flat[vis], pose.position, c[vis])
 
     # -- feasibility ------------------------------------------------------------------------
@@ -134,19 +233,18 @@ class PRPPlanner(Planner):
                                      max(1, round(self.cfg.predict_width * obs.intrinsics.height / obs.intrinsics.width)))
         # one sphere of cells (and of occluders) around the UAV serves every candidate pose
         reach = self._range(obs) + max(s.step_x, s.step_z)
-        flat = U.grid.cells_within(obs.pose.position, reach)
-        flat = flat[U.values[flat].max(axis=1) > 1e-3]
         k = self.cfg.reward_stride
-        if k > 1:  # every k-th column of cells in x and y (all heights): the argmax needs a sample, not the sum
-            ij = U.grid.unflat(flat)
-            flat = flat[(ij[:, 0] % k == 0) & (ij[:, 1] % k == 0)]
-        centres = U.grid.center(flat)
+        # k > 1: every k-th column of cells in x and y (all heights): the argmax needs a sample, not the sum
+        flat, centres = U.grid.cells_within_centers(obs.pose.position, reach, max(1, k))
+        keep = U.values[flat].max(axis=1) > 1e-3
+        flat, centres = flat[keep], centres[keep]
         occ = memory.occupancy.occupied_centers()
         if len(occ):
             occ = occ[np.sum((occ - obs.pose.position) ** 2, axis=1) <= reach * reach]
         best, best_r = None, -1.0
+        near_cache: dict = {}
         for a in feasible:
-            r = self._reward(predict(obs.pose, a, s), obs, memory, flat, centres, occ, intr)
+            r = self._reward(predict(obs.pose, a, s), obs, memory, flat, centres, occ, intr, near_cache)
             if r > best_r:
                 best, best_r = a, r
         frac = best_r * k * k / U.initial_total if k > 1 else best_r / U.initial_total
@@ -170,10 +268,12 @@ class PRPPlanner(Planner):
         coarse, inverse, weight = np.unique(idx // f, axis=0, return_inverse=True, return_counts=True)
         inverse = inverse.reshape(-1)
         if int(weight.sum()) >= self.cfg.dbscan_min_samples:
-            from sklearn.cluster import DBSCAN  # here, not at import: sklearn costs ~2 s to import per process
+            labels = dbscan_lattice(coarse, weight, self.cfg.dbscan_eps, self.cfg.dbscan_min_samples)
+            if labels is None:
+                from sklearn.cluster import DBSCAN  # here, not at import: sklearn costs ~2 s to import per process
 
-            labels = DBSCAN(eps=self.cfg.dbscan_eps, min_samples=self.cfg.dbscan_min_samples).fit(
-                coarse.astype(np.float64), sample_weight=weight).labels_
+                labels = DBSCAN(eps=self.cfg.dbscan_eps, min_samples=self.cfg.dbscan_min_samples).fit(
+                    coarse.astype(np.float64), sample_weight=weight).labels_
         else:
             labels = np.full(len(coarse), -1)
         if np.any(labels >= 0):

@@ -59,8 +59,18 @@ class PRPReasoner(Reasoner):
         live = flat[c > 0]
         if len(live) == 0:
             return
-        centres = cog.grid.center(live)
         radius = self.cfg.recognition_factor * self.task.scene.step_x
+        # only the slab of x-columns that can reach the sphere (one integer division per cell)
+        # gets its centres computed; the sphere test below then decides as before
+        g = cog.grid
+        i = live // (g.shape[1] * g.shape[2])
+        x = obs.pose.position[0]
+        ilo = int(np.floor((x - radius - g.origin[0]) / g.cell[0])) - 1
+        ihi = int(np.floor((x + radius - g.origin[0]) / g.cell[0])) + 1
+        live = live[(i >= ilo) & (i <= ihi)]
+        if len(live) == 0:
+            return
+        centres = cog.grid.center(live)
         near = np.sum((centres - obs.pose.position) ** 2, axis=1) <= radius * radius
         if not np.any(near):
             return
