@@ -30,7 +30,8 @@ def backproject(depth: np.ndarray, intr: Intrinsics, pose: Pose, stride: int = 1
     shape, rays, pix = _RAYS[key]
     d = depth[::stride, ::stride][: shape[0], : shape[1]].astype(np.float64).reshape(-1)
     valid = np.isfinite(d) & (d > 0) & (d < max_depth - 1e-3)
-    cam = rays[valid] * d[valid][:, None]
+    # np.compress: the same rows as rays[valid], several times faster for an (N, 3) array
+    cam = np.compress(valid, rays, axis=0) * d[valid][:, None]
     world = cam @ pose.rotation().T + pose.position
     return world, pix[valid]
 

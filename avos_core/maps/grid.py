@@ -82,7 +82,7 @@ class VoxelGrid:
     def flat_of_points(self, points: np.ndarray) -> np.ndarray:
         """Flat ids of the points inside the grid (points outside are dropped)."""
         idx = self.index(points)
-        return self.flat(idx[self.inside(idx)])
+        return self.flat(idx)[self.inside(idx)]
 
     def center(self, flat: np.ndarray) -> np.ndarray:
         return self.origin + (self.unflat(flat) + 0.5) * self.cell

@@ -47,9 +47,9 @@ class OccupancyMap:
         R, pos = obs.pose.rotation(), obs.pose.position
         rays, d = self._world_rays(obs, self.stride)
         hit = np.isfinite(d) & (d > 0) & (d < obs.max_depth - 1e-3)
-        pts = (rays[hit] * d[hit, None]) @ R.T + pos
+        pts = (np.compress(hit, rays, axis=0) * d[hit, None]) @ R.T + pos
         idx = self.grid.index(pts)
-        flat = self.grid.flat(idx[self.grid.inside(idx)])
+        flat = self.grid.flat(idx)[self.grid.inside(idx)]  # flat ids of every row, then the inside ones
         if len(flat):
             newly = np.unique(flat[self.state[flat] != OCCUPIED])
             self.state[newly] = OCCUPIED

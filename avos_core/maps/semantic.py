@@ -79,12 +79,12 @@ class SemanticMap:
         labels = np.asarray(labels, np.int64)
         if not self.count_background:
             keep = labels >= 0
-            points, labels = points[keep], labels[keep]
+            points, labels = np.compress(keep, points, axis=0), labels[keep]
         idx = self.grid.index(points)
         ok = self.grid.inside(idx)
         if not np.any(ok):
             return np.zeros(0, np.int64)
-        flat = self.grid.flat(idx[ok])
+        flat = self.grid.flat(idx)[ok]
         lab = labels[ok] + 1
         rows = self._rows_for(flat)
         width = self.counts.shape[1]

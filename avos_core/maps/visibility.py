@@ -82,7 +82,7 @@ def render_depth(points: np.ndarray, size: float, pose: Pose, intr: Intrinsics, 
     cam = (np.asarray(points, np.float64) - pose.position) @ pose.rotation()
     # points behind the camera or past the clip first: the rest of the test on the others only
     front = np.flatnonzero((cam[:, 2] > 0.1) & (cam[:, 2] < max_depth))
-    u, v, z = _pixels(cam[front], intr)
+    u, v, z = _pixels(cam.take(front, axis=0), intr)
     half = size / 2.0
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.minimum(np.floor(intr.fx * half / np.maximum(z, 1e-3) + 0.5), max_splat)

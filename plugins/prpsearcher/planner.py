@@ -182,7 +182,7 @@ class PRPPlanner(Planner):
                 near = np.flatnonzero(d2 <= rng * rng)
             else:
                 near = np.sum((centres - pose.position) ** 2, axis=1) <= rng * rng
-            flat, c = flat[near], centres[near]
+            flat, c = flat[near], centres.take(near, axis=0) if near.dtype != bool else np.compress(near, centres, axis=0)
             if near_cache is not None:
                 near_cache[key] = (flat, c)
         # camera-frame coordinates once: project() and visible_in_depth() would each compute them
@@ -194,12 +194,13 @@ class PRPPlanner(Planner):
             u = fi.fx * cam[:, 0] / z + fi.cx
             v = fi.fy * cam[:, 1] / z + fi.cy
         inview = (z > 0.1) & (u >= 0) & (u < fi.width) & (v >= 0) & (v < fi.height)
-        flat, c, cam = flat[inview], c[inview], cam[inview]
+        # np.compress: the rows of x[mask], several times faster for (N, 3) arrays
+        flat, c, cam = flat[inview], np.compress(inview, c, axis=0), np.compress(inview, cam, axis=0)
         if len(flat) == 0:
             return 0.0
         depth = render_depth(occ, float(memory.occupancy.grid.cell.max()), pose, intr, rng, max_splat=3)
         vis = visible_in_depth(c, depth, intr, pose, rng, 0.5 * float(np.linalg.norm(U.grid.cell)), cam=cam)
-        return U.reduction(flat[vis], pose.position, c[vis])
+        return U.reduction(flat[vis], pose.position, np.compress(vis, c, axis=0))
 
     # -- feasibility ------------------------------------------------------------------------
     @staticmethod
@@ -237,10 +238,10 @@ class PRPPlanner(Planner):
         # k > 1: every k-th column of cells in x and y (all heights): the argmax needs a sample, not the sum
         flat, centres = U.grid.cells_within_centers(obs.pose.position, reach, max(1, k))
         keep = U.values[flat].max(axis=1) > 1e-3
-        flat, centres = flat[keep], centres[keep]
+        flat, centres = flat[keep], np.compress(keep, centres, axis=0)
         occ = memory.occupancy.occupied_centers()
         if len(occ):
-            occ = occ[np.sum((occ - obs.pose.position) ** 2, axis=1) <= reach * reach]
+            occ = np.compress(np.sum((occ - obs.pose.position) ** 2, axis=1) <= reach * reach, occ, axis=0)
         best, best_r = None, -1.0
         near_cache: dict = {}
         for a in feasible:
@@ -265,7 +266,14 @@ class PRPPlanner(Planner):
         f = 1
         while len(idx) > self.cfg.max_cluster_cells and len(np.unique(idx // f, axis=0)) > self.cfg.max_cluster_cells:
             f *= 2
-        coarse, inverse, weight = np.unique(idx // f, axis=0, return_inverse=True, return_counts=True)
+        if f == 1:  # distinct cells: np.unique's lexicographic row order is the flat-id order
+            order = np.argsort(cells, kind="stable")
+            coarse = idx[order]
+            inverse = np.empty(len(cells), np.intp)
+            inverse[order] = np.arange(len(cells))
+            weight = np.ones(len(cells), np.int64)
+        else:
+            coarse, inverse, weight = np.unique(idx // f, axis=0, return_inverse=True, return_counts=True)
         inverse = inverse.reshape(-1)
         if int(weight.sum()) >= self.cfg.dbscan_min_samples:
             labels = dbscan_lattice(coarse, weight, self.cfg.dbscan_eps, self.cfg.dbscan_min_samples)

@@ -77,6 +77,6 @@ class PRPReasoner(Reasoner):
         margin = self.cfg.visibility_margin
         if margin is None:
             margin = 0.5 * float(np.linalg.norm(cog.grid.cell))
-        seen = visible_in_observation(centres[near], obs, margin)
+        seen = visible_in_observation(np.compress(near, centres, axis=0), obs, margin)
         cog.recognise(live[near][seen])
         memory.counters["recognised_cells"] += int(seen.sum())
