@@ -51,9 +51,11 @@ def segment_blocked(points: np.ndarray, start: np.ndarray, end: np.ndarray, clea
     return bool(np.any(np.sum((points - closest) ** 2, axis=1) < clearance * clearance))
 
 
-def region_range(depth: np.ndarray, intr: Intrinsics, mask: np.ndarray, max_depth: float = 100.0,
-                 stride: int = 2) -> float | None:
-    """Median straight-line distance (metres) from the camera to the valid pixels of `mask`.
+def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.ndarray, max_depth: float = 100.0,
+                    stride: int = 2) -> tuple[float | None, tuple[float, float, float] | None, float | None]:
+    """Median straight-line range (metres) to the valid pixels of `mask`, the median offset of
+    those points as (ahead, left, up) metres in the agent's level body frame, and the region's
+    height (metres from its lowest to its highest point; None when the image edge cuts it off).
 
     Planar depth understates how far an object off the optical axis is (by up to 1/cos 45 deg at
     the image edge), and success is judged on straight-line distance, so targets are judged by range.
@@ -66,7 +68,17 @@ def region_range(depth: np.ndarray, intr: Intrinsics, mask: np.ndarray, max_dept
     d = depth[v, u].astype(np.float64)
     ok = np.isfinite(d) & (d > 0) & (d < max_depth - 1e-3)
     if not ok.any():
-        return None
+        return None, None, None
     x = (u[ok] + 0.5 - intr.cx) / intr.fx
     y = (v[ok] + 0.5 - intr.cy) / intr.fy
-    return float(np.median(d[ok] * np.sqrt(1.0 + x * x + y * y)))
+    cam = np.stack([x, y, np.ones_like(x)], axis=1) * d[ok][:, None]
+    world = cam @ pose.rotation().T
+    h = pose.heading()
+    ahead = world[:, 0] * h[0] + world[:, 1] * h[1]
+    left = -world[:, 0] * h[1] + world[:, 1] * h[0]
+    rng = float(np.median(d[ok] * np.sqrt(1.0 + x * x + y * y)))
+    rows = np.flatnonzero(mask.any(axis=1))
+    cut = rows[0] == 0 or rows[-1] == mask.shape[0] - 1
+    lo, hi = np.percentile(world[:, 2], [2, 98])
+    return (rng, (float(np.median(ahead)), float(np.median(left)), float(np.median(world[:, 2]))),
+            None if cut else float(hi - lo))

@@ -35,6 +35,13 @@ def in_bounds_moves(pose: Pose, scene: SceneInfo) -> list[Action]:
     return [a for a in Action.moves() if scene.contains(predict(pose, a, scene))]
 
 
+def action_toward_offset(offset: tuple[float, float, float], feasible: list[Action], step_x: float,
+                         step_z: float) -> Action:
+    """`action_toward` for a goal given as (ahead, left, up) metres from the UAV (a candidate's offset)."""
+    scene = SceneInfo("offset", -np.inf, np.inf, -np.inf, np.inf, -np.inf, np.inf, step_x=step_x, step_z=step_z)
+    return action_toward(Pose(0.0, 0.0, 0.0), np.asarray(offset, float), scene, list(feasible))
+
+
 def action_toward(pose: Pose, goal: np.ndarray, scene: SceneInfo, candidates: list[Action] | None = None) -> Action:
     """The move that best approaches `goal`: turn when it lies behind, climb or descend to its height.
 

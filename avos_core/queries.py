@@ -51,6 +51,8 @@ import re
 from dataclasses import dataclass, field
 from typing import Optional, Protocol, Sequence
 
+from avos_core.geometry import region_geometry
+from avos_core.motion import action_toward_offset
 from avos_core.types import Action
 
 
@@ -61,9 +63,11 @@ class OfflineKit(Protocol):
     - ``target_class(text, category)``: the class the target itself belongs to, or None
     - ``related_classes(text, category, max_classes, vocabulary)``: classes that help find the target
     - ``relatedness(cls, text, category)``: commonsense relatedness of a class to the target, in [0, 1]
-    - ``appearance(target_image, image, box=None, mask=None)``: OpenCV colour + local-feature
-      similarity of the target image to an image (region), in [0, 1]
+    - ``appearance(target_image, image, box=None, mask=None, text="")``: OpenCV colour + local-feature
+      similarity of the target image to an image (region), with the colours `text` names, in [0, 1]
     - ``identify(target_image, view, text, category, candidates)``: (identified, confidence, index)
+    - ``sighting(target_image, view, text, category, candidates)``: index of the candidate that
+      looks like the target at any distance, -1 when none
     - ``default_action(feasible, rng)``: the documented action when no advice is taken
     - ``rng(*keys)``: a numpy Generator seeded from the configured seed and the keys
     """
@@ -77,10 +81,14 @@ class OfflineKit(Protocol):
 
     def relatedness(self, cls: str, text: str, category: Optional[str]) -> float: ...
 
-    def appearance(self, target_image: np.ndarray, image: np.ndarray, box: Any = None, mask: Any = None) -> float: ...
+    def appearance(self, target_image: np.ndarray, image: np.ndarray, box: Any = None, mask: Any = None,
+                   text: str = "") -> float: ...
 
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence["Candidate"]) -> tuple[bool, float, int]: ...
+
+    def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
+                 candidates: Sequence["Candidate"]) -> int: ...
 
     def default_action(self, feasible: Sequence[Action], rng: np.random.Generator) -> Action: ...
 
@@ -96,10 +104,25 @@ class Candidate:
     score: float = 1.0
     distance: Optional[float] = None  # median range to the region, metres (the agent's own depth sensor)
     mask: Optional[np.ndarray] = None  # HxW bool
+    offset: Optional[tuple[float, float, float]] = None  # median (ahead, left, up) metres from the agent, level frame
+    height: Optional[float] = None  # metres from the region's lowest to highest point; None when the view cuts it off
+
+    @classmethod
+    def from_detection(cls, det: Any, i: int, obs: Any) -> "Candidate":
+        """Detection `i` of `det` with its range, offset and height from the agent's own depth sensor."""
+        rng, off, height = region_geometry(obs.depth, obs.intrinsics, obs.pose, det.masks[i], obs.max_depth)
+        return cls(tuple(float(b) for b in det.boxes[i]), det.labels[i], float(det.scores[i]), rng, det.masks[i], off,
+                   height)
 
     def describe(self) -> str:
         x0, y0, x1, y1 = (int(round(v)) for v in self.box)
         d = f", about {self.distance:.0f} m away" if self.distance is not None else ""
+        if self.offset is not None:
+            a, l, u = self.offset
+            d += (f" ({abs(a):.0f} m {'ahead' if a >= 0 else 'behind'}, {abs(l):.0f} m {'left' if l >= 0 else 'right'}, "
+                  f"{abs(u):.0f} m {'above' if u >= 0 else 'below'})")
+        if self.height is not None:
+            d += f", {self.height:.0f} m tall"
         return f"{self.label} at [{x0}, {y0}, {x1}, {y1}]{d}"
 
 
@@ -347,6 +370,8 @@ class PlanningQuery(Query):
     fallback_mode: str = "stop"  # one of FALLBACKS
     task_id: str = ""
     step: int = 0
+    step_x: float = 10.0  # the scene's horizontal move, metres (offline: to plan an approach)
+    step_z: float = 5.0  # the scene's vertical move, metres
 
     @property
     def actions(self) -> tuple[Action, ...]:
@@ -404,11 +429,17 @@ class PlanningQuery(Query):
         return PlanAnswer(Action.STOP, False, "fallback")
 
     def answer_offline(self, kit: OfflineKit) -> PlanAnswer:
-        """The appendix's rule: identified -> Stop; else the exploitation advice with probability
-        equal to its attraction, else the exploration advice when given, else the default."""
+        """The appendix's rule: identified -> Stop; a candidate that looks like the target but is too
+        far to confirm -> the move toward it (what a model does with the view); else the exploitation
+        advice with probability equal to its attraction, else the exploration advice when given,
+        else the default."""
         ok, _, _ = kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates)
         if ok:
             return PlanAnswer(Action.STOP, True, "identified")
+        seen = kit.sighting(self.target_image, self.view, self.target_text, self.category, self.candidates)
+        if seen >= 0 and self.candidates[seen].offset is not None and self.feasible:
+            move = action_toward_offset(self.candidates[seen].offset, list(self.feasible), self.step_x, self.step_z)
+            return PlanAnswer(move, False, "approach")
         rng = kit.rng(self.kind, self.task_id, self.step)
         if self.exploitation is not None and rng.random() < self.exploitation.probability:
             return PlanAnswer(self.exploitation.action, False, "exploitation")

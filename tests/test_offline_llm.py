@@ -11,6 +11,7 @@ from avos_core.queries import (Advice, AttractionQuery, Candidate, PlanningQuery
                                TargetIdentificationQuery)
 from avos_core.types import Action
 from plugins.offline_llm import OfflineConfig, OfflineLLM
+from plugins.offline_llm import commonsense as CS
 
 
 def scene_with(colour, box=(40, 30, 80, 70), size=(120, 160)):
@@ -77,6 +78,56 @@ def test_appearance_separates_colours_and_identify_needs_size_and_distance(llm):
     assert not llm.identify(target, red, "a red car", "vehicle", [Candidate(box, "tree", 0.9, 8.0, mask)])[0]
     q = TargetIdentificationQuery("a red car", red, target, "vehicle", [near])
     assert llm.ask(q, Counter()).identified
+    beyond_depth = Candidate(box, "car", 0.9, None, mask)  # no depth reading: beyond the sensor's range
+    assert not llm.identify(target, red, "a red car", "vehicle", [beyond_depth])[0]
+
+
+def test_text_colours_describe_the_target_not_its_context(llm):
+    assert llm.text_colours("A red fire hydrant next to a yellow jeep") == [("red",)]
+    assert llm.text_colours("A blue and white pickup truck") == [("blue",), ("white",)]
+    assert llm.text_colours("The Silver Science Hall, a white building with 10 floors") == [("white",)]
+    assert llm.text_colours("A bench beside the lawn") == []
+    red, mask = scene_with((200, 30, 30))
+    shares = llm.colour_shares(red, mask)
+    assert shares[CS.COLOUR_NAMES.index("red")] == pytest.approx(1.0)
+    target, _ = scene_with((200, 30, 30))
+    blue, _ = scene_with((30, 30, 200))
+    box = (40, 30, 80, 70)
+    # the same pixels score lower when the text names a colour the region does not show
+    assert llm.appearance(target, red, box, mask, "a blue car") < llm.appearance(target, red, box, mask, "a red car")
+    assert llm.text_colour_agreement("a red car", red, mask) == 1.0
+    assert llm.text_colour_agreement("a red car", blue, mask) == 0.0
+
+
+def test_floors_check_uses_the_height_in_view(llm):
+    def building(height):
+        return Candidate((0, 0, 10, 10), "building", 1.0, 15.0, None, (15.0, 0.0, 0.0), height)
+
+    text = "A grey building with 4 floors"
+    assert llm.floors_agreement(text, building(14.0)) == pytest.approx(1.0)
+    assert llm.floors_agreement(text, building(30.0)) == 0.0
+    assert llm.floors_agreement(text, building(None)) == 1.0  # cut off by the image edge: no evidence
+    assert llm.floors_agreement("A grey building", building(30.0)) == 1.0
+
+
+def test_a_target_seen_from_afar_is_approached_not_confirmed(llm):
+    target, _ = scene_with((200, 30, 30))
+    red, mask = scene_with((200, 30, 30))
+    box = (40, 30, 80, 70)
+    feasible = (Action.GO_FORWARD, Action.TURN_LEFT, Action.GO_DOWN, Action.GO_LEFT)
+
+    def q(offset, distance):
+        cand = Candidate(box, "car", 0.9, distance, mask, offset)
+        return PlanningQuery("a red car", red, feasible, target, "vehicle", None, None, [cand], "stop", "t", 0)
+
+    ahead = llm.ask(q((40.0, 2.0, -3.0), 40.2), Counter())
+    assert (ahead.action, ahead.source, ahead.identified) == (Action.GO_FORWARD, "approach", False)
+    below = llm.ask(q((4.0, 0.0, -24.0), 24.3), Counter())
+    assert below.action is Action.GO_DOWN
+    left = llm.ask(q((3.0, 22.0, 0.0), 22.2), Counter())
+    assert left.action is Action.GO_LEFT
+    near = llm.ask(q((12.0, 0.0, -3.0), 12.4), Counter())
+    assert near.identified and near.action is Action.STOP
 
 
 def test_planning_follows_the_appendix_rule_deterministically(llm):

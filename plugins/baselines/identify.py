@@ -5,7 +5,6 @@ from typing import Optional
 
 import numpy as np
 
-from avos_core.geometry import region_range
 from avos_core.identify import identify_target  # noqa: F401  (re-exported for the planners)
 from avos_core.queries import Candidate
 from avos_core.types import Detections, Observation
@@ -22,6 +21,5 @@ def candidates_from(det: Optional[Detections], obs: Observation, classes: set[st
     out = []
     for j in np.argsort(-areas, kind="stable")[:limit]:
         i = keep[int(j)]
-        out.append(Candidate(tuple(float(b) for b in det.boxes[i]), det.labels[i], float(det.scores[i]),
-                             region_range(obs.depth, obs.intrinsics, det.masks[i], obs.max_depth), det.masks[i]))
+        out.append(Candidate.from_detection(det, i, obs))
     return out

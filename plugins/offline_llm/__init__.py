@@ -28,6 +28,9 @@ from plugins.offline_llm import commonsense as CS
 DEFAULT_ACTIONS = ("forward", "random")
 _PHRASES = sorted(CS.WORDS, key=len, reverse=True)
 _PHRASE_RE = re.compile(r"\b(" + "|".join(re.escape(p) for p in _PHRASES) + r")\b")
+_COLOUR_RE = re.compile(r"\b(" + "|".join(sorted(CS.COLOUR_WORDS, key=len, reverse=True)) + r")\b")
+_FLOORS_RE = re.compile(r"\b(\d+)\s*(?:floors|storeys|stories)\b")
+_RELATION_RE = re.compile(r"\b(" + "|".join(CS.RELATION_WORDS) + r")\b")
 
 
 @dataclass
@@ -39,7 +42,11 @@ class OfflineConfig:
     min_region_fraction: float = 0.0003  # a candidate smaller than this share of the view is trusted less
     confirm_distance: float = 20.0  # metres of range; farther candidates are never confirmed (look-alikes from afar)
     target_crop: float = 0.6  # central share of the target image taken as the target's appearance
-    colour_weight: float = 0.7  # weight of the colour histogram vs ORB local features
+    local_weight: float = 0.1  # weight of the ORB match rate vs colour (measured: adds nothing on citysim)
+    text_colour_weight: float = 0.3  # weight of "has the colours the text names" when the text names colours
+    text_colour_share: float = 0.12  # share of a region in a named colour that counts as full agreement
+    storey_height: float = 3.5  # metres per floor, to check "a building with N floors" against a region's height
+    storey_tolerance: float = 0.35  # relative height error at which the floor check rejects a building
     default_action: str = one_of("forward", DEFAULT_ACTIONS)  # when no advice is taken: forward (Go Forward if feasible) or random
     mention_attraction: float = 0.8  # attraction of a class the target text mentions ("next to the wall")
     look_alike_attraction: float = 0.6  # attraction of a class that looks like the target's from afar
@@ -60,6 +67,7 @@ class OfflineLLM(LLM):
         self.vocabulary = CS.CLASSES
         self._orb = cv2.ORB_create(nfeatures=300)
         self._target_cache: dict[int, Any] = {}
+        self._last_scored: Optional[tuple] = None
 
     # -- the LLM interface --------------------------------------------------------------
     def ask(self, query: Any, counters: Counter) -> Any:
@@ -138,13 +146,52 @@ class OfflineLLM(LLM):
 
     # -- kit: images ------------------------------------------------------------------------
     def _hist(self, rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[np.ndarray]:
+        """Hue x saturation histogram (30 x 4 bins): brightness-free, so sun and shade compare alike."""
         hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
         m = None if mask is None else mask.astype(np.uint8) * 255
         if m is not None and int(m.sum()) == 0:
             return None
-        h = cv2.calcHist([hsv], [0, 1, 2], m, [18, 3, 3], [0, 180, 0, 256, 0, 256]).ravel()
+        h = cv2.calcHist([hsv], [0, 1], m, [30, 4], [0, 180, 0, 256]).ravel()
         s = h.sum()
         return h / s if s > 0 else None
+
+    @staticmethod
+    def text_colours(text: str) -> list[tuple[str, ...]]:
+        """The colours the text gives the target itself (not its context), as colour-name groups."""
+        m = _RELATION_RE.search(text)
+        subject = text[: m.start()] if m else text
+        return [CS.COLOUR_WORDS[w] for w in _COLOUR_RE.findall(subject)]  # lower case only: names are Title Case
+
+    @staticmethod
+    def colour_shares(rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[np.ndarray]:
+        """Share of the region's pixels per `commonsense.COLOUR_NAMES` entry, by plain HSV rules."""
+        hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
+        px = hsv[mask] if mask is not None else hsv.reshape(-1, 3)
+        if len(px) == 0:
+            return None
+        H, S, V = (px[:, i].astype(np.int16) for i in range(3))
+        names = CS.COLOUR_NAMES
+        out = np.full(len(px), names.index("grey"), np.int64)
+        achro = (S < 45) | ((S < 70) & (V > 200))
+        out[achro & (V >= 185)] = names.index("white")
+        chrom = ~achro & (V >= 55)
+        for (lo, hi), name in CS.HUE_BANDS:
+            out[chrom & (H >= lo) & (H < hi)] = names.index(name)
+        out[chrom & (H >= 5) & (H < 25) & (V < 150)] = names.index("brown")
+        out[chrom & (H >= 10) & (H < 30) & (S < 100) & (V >= 170)] = names.index("beige")
+        out[V < 55] = names.index("black")
+        return np.bincount(out, minlength=len(names)) / len(px)
+
+    def text_colour_agreement(self, text: str, rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[float]:
+        """How well a region shows the colours the text names (mean over them), None when it names none."""
+        groups = self.text_colours(text)
+        if not groups:
+            return None
+        shares = self.colour_shares(rgb, mask)
+        if shares is None:
+            return 0.0
+        need = self.cfg.text_colour_share
+        return float(np.mean([min(1.0, sum(shares[CS.COLOUR_NAMES.index(n)] for n in g) / need) for g in groups]))
 
     def _orb_desc(self, rgb: np.ndarray, mask: Optional[np.ndarray]):
         gray = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
@@ -193,8 +240,11 @@ class OfflineLLM(LLM):
         self._target_cache = {key: (target_image, *feats)}
         return feats
 
-    def appearance(self, target_image: np.ndarray, image: np.ndarray, box: Any = None, mask: Any = None) -> float:
-        """Histogram intersection of HSV colour (18x3x3 bins) blended with the ORB match rate."""
+    def appearance(self, target_image: np.ndarray, image: np.ndarray, box: Any = None, mask: Any = None,
+                   text: str = "") -> float:
+        """Hue-saturation histogram intersection with the target's pixels, blended with the ORB match
+        rate (`local_weight`) and, when `text` names the target's colours, with how well the region
+        shows them (`text_colour_weight`)."""
         t_hist, t_desc = self._target_features(target_image)
         if box is not None:
             x0, y0, x1, y1 = (int(round(v)) for v in box)
@@ -205,17 +255,20 @@ class OfflineLLM(LLM):
         c_hist = self._hist(image, mask)
         if t_hist is None or c_hist is None:
             return 0.0
-        colour = float(np.minimum(t_hist, c_hist).sum())
-        if colour < 0.5 * self.cfg.identify_threshold:
-            return colour  # local features cannot lift a clear colour mismatch over the threshold
-        c_desc = self._orb_desc(image, mask)
-        if t_desc is None or c_desc is None or len(t_desc) < 8 or len(c_desc) < 8:
-            return colour
-        pairs = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(c_desc, t_desc, k=2)
-        good = sum(1 for p in pairs if len(p) == 2 and p[0].distance < 0.75 * p[1].distance)
-        local = min(1.0, good / 20.0)
-        w = self.cfg.colour_weight
-        return w * colour + (1 - w) * local
+        score = float(np.minimum(t_hist, c_hist).sum())
+        wl = self.cfg.local_weight
+        if wl > 0:
+            c_desc = self._orb_desc(image, mask)
+            local = 0.0
+            if t_desc is not None and c_desc is not None and len(t_desc) >= 8 and len(c_desc) >= 8:
+                pairs = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(c_desc, t_desc, k=2)
+                local = min(1.0, sum(1 for p in pairs if len(p) == 2 and p[0].distance < 0.75 * p[1].distance) / 20.0)
+            score = (1 - wl) * score + wl * local
+        agree = self.text_colour_agreement(text, image, mask) if text else None
+        if agree is not None:
+            wt = self.cfg.text_colour_weight
+            score = (1 - wt) * score + wt * agree
+        return score
 
     def target_like(self, label: str, text: str, category: Optional[str]) -> bool:
         target = self.target_class(text, category)
@@ -225,29 +278,57 @@ class OfflineLLM(LLM):
         c = self.canonical(low)
         return c is not None and (c == target or c in self._look_alikes(target))
 
+    def _scored(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
+                candidates: Sequence[Any]) -> list[tuple[int, float]]:
+        """(index, appearance x size) of every target-like candidate; the last call is remembered
+        because a planning answer asks `identify` and then `sighting` about the same view."""
+        key = (target_image, view, text, *candidates)  # compared by identity: the same objects, not equal ones
+        last = self._last_scored
+        if last is not None and len(last[0]) == len(key) and all(a is b for a, b in zip(last[0], key)):
+            return last[1]
+        out = []
+        if target_image is not None:
+            area_view = float(view.shape[0] * view.shape[1])
+            for i, c in enumerate(candidates):
+                if not self.target_like(c.label, text, category):
+                    continue
+                x0, y0, x1, y1 = c.box
+                area = float(c.mask.sum()) if c.mask is not None else max(0.0, (x1 - x0) * (y1 - y0))
+                size = min(1.0, area / (self.cfg.min_region_fraction * area_view))
+                out.append((i, self.appearance(target_image, view, c.box, c.mask, text) * size * self.floors_agreement(text, c)))
+        self._last_scored = (key, out)
+        return out
+
+    def floors_agreement(self, text: str, candidate: Any) -> float:
+        """1 unless the text gives the floors of a building and the candidate's whole height is in
+        view: then how close that height is to floors x `storey_height` (0 beyond the tolerance)."""
+        m = _FLOORS_RE.search(text.lower())
+        h = getattr(candidate, "height", None)
+        if m is None or h is None or self.canonical(candidate.label) != "building":
+            return 1.0
+        want = int(m.group(1)) * self.cfg.storey_height
+        return float(max(0.0, 1.0 - abs(h - want) / (self.cfg.storey_tolerance * want)))
+
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any]) -> tuple[bool, float, int]:
         """Best candidate by appearance x size x distance trust; identified when over the threshold and
         no farther than `confirm_distance` (a look-alike is never confirmed from afar)."""
-        if target_image is None or not candidates:
-            return False, 0.0, -1
-        area_view = float(view.shape[0] * view.shape[1])
         best, best_i, best_ok = 0.0, -1, False
-        for i, c in enumerate(candidates):
-            if not self.target_like(c.label, text, category):
-                continue
-            x0, y0, x1, y1 = c.box
-            area = float(c.mask.sum()) if c.mask is not None else max(0.0, (x1 - x0) * (y1 - y0))
-            size = min(1.0, area / (self.cfg.min_region_fraction * area_view))
-            trust = 1.0 if c.distance is None or c.distance <= self.cfg.confirm_distance \
-                else self.cfg.confirm_distance / c.distance
-            if size * trust < self.cfg.identify_threshold and best >= size * trust:
-                continue  # cannot beat the best so far even with a perfect match
-            conf = self.appearance(target_image, view, c.box, c.mask) * size * trust
-            if conf > best:
-                best, best_i = conf, i
-                best_ok = c.distance is None or c.distance <= self.cfg.confirm_distance
+        for i, score in self._scored(target_image, view, text, category, candidates):
+            d = candidates[i].distance
+            # no range: the region lies beyond the depth sensor's reach, far too far to confirm
+            trust = 0.0 if d is None else min(1.0, self.cfg.confirm_distance / max(d, 1e-6))
+            if score * trust > best:
+                best, best_i, best_ok = score * trust, i, d is not None and d <= self.cfg.confirm_distance
         return best_ok and best >= self.cfg.identify_threshold, float(best), best_i
+
+    def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
+                 candidates: Sequence[Any]) -> int:
+        """Index of the candidate that looks like the target at any distance (score over the
+        threshold), -1 when none: what a model would fly closer to before confirming."""
+        scored = [(score, i) for i, score in self._scored(target_image, view, text, category, candidates)
+                  if score >= self.cfg.identify_threshold]
+        return max(scored)[1] if scored else -1
 
     # -- kit: choices ---------------------------------------------------------------------
     def rng(self, *keys: Any) -> np.random.Generator:

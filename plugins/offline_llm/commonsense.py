@@ -80,3 +80,19 @@ LOOK_ALIKE = (
     ("bus station", "pavilion"),
     ("shop", "building"),
 )
+
+# colour words a target text may use -> the colour names (below) a pixel of that colour gets;
+# "silver" reads as grey or white under daylight, "beige" as beige or white
+COLOUR_WORDS = {
+    "white": ("white",), "black": ("black",), "grey": ("grey",), "gray": ("grey",), "silver": ("grey", "white"),
+    "red": ("red",), "orange": ("orange",), "yellow": ("yellow",), "green": ("green",), "dark green": ("green",),
+    "blue": ("blue",), "light blue": ("blue",), "purple": ("purple",), "pink": ("pink", "red"),
+    "brown": ("brown", "orange"), "beige": ("beige", "white"),
+}
+COLOUR_NAMES = ("white", "black", "grey", "red", "orange", "yellow", "green", "blue", "purple", "pink", "brown", "beige")
+# hue bands (OpenCV hue, 0..180) of the chromatic names; brown and beige are dark / pale oranges
+HUE_BANDS = (((0, 8), "red"), ((8, 20), "orange"), ((20, 35), "yellow"), ((35, 85), "green"), ((85, 132), "blue"),
+             ((132, 150), "purple"), ((150, 170), "pink"), ((170, 181), "red"))
+# words that end the phrase describing the target itself ("a red hydrant | next to a yellow jeep")
+RELATION_WORDS = ("next to", "beside", "parked", "standing", "posted", "on poles", "on a", "on the", "in front of",
+                  "near", "behind", "across")

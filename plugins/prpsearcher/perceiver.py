@@ -9,7 +9,7 @@ import numpy as np
 
 from avos_core.config import one_of
 from avos_core.errors import AvosError
-from avos_core.geometry import backproject, region_range
+from avos_core.geometry import backproject
 from avos_core.interfaces import Memory, Perceiver
 from avos_core.maps import OccupancyMap, SemanticMap, VoxelGrid
 from avos_core.queries import Candidate, RelatedSemanticsQuery
@@ -116,8 +116,7 @@ class PRPPerceiver(Perceiver):
         attr = np.array([attraction.get(lbl, 0.0) for lbl in det.labels])
         out = []
         for i in np.lexsort((-areas, -attr))[: self.cfg.max_candidates]:
-            out.append(Candidate(tuple(float(v) for v in det.boxes[i]), det.labels[i], float(det.scores[i]),
-                                 region_range(obs.depth, obs.intrinsics, det.masks[i], obs.max_depth), det.masks[i]))
+            out.append(Candidate.from_detection(det, int(i), obs))
         return out
 
     def finish(self, memory: Memory) -> None:

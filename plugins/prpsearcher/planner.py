@@ -237,11 +237,15 @@ class PRPPlanner(Planner):
         k = self.cfg.reward_stride
         # k > 1: every k-th column of cells in x and y (all heights): the argmax needs a sample, not the sum
         flat, centres = U.grid.cells_within_centers(obs.pose.position, reach, max(1, k))
-        keep = U.values[flat].max(axis=1) > 1e-3
+        g = U.values.take(flat, axis=0)  # max over the six faces column by column: the same maximum, ~10x faster
+        keep = np.maximum(np.maximum(np.maximum(g[:, 0], g[:, 1]), np.maximum(g[:, 2], g[:, 3])),
+                          np.maximum(g[:, 4], g[:, 5])) > 1e-3
         flat, centres = flat[keep], np.compress(keep, centres, axis=0)
         occ = memory.occupancy.occupied_centers()
         if len(occ):
-            occ = np.compress(np.sum((occ - obs.pose.position) ** 2, axis=1) <= reach * reach, occ, axis=0)
+            p = obs.pose.position  # np.sum(... ** 2, axis=1) term by term, in its order: the same sums, faster
+            d2 = ((occ[:, 0] - p[0]) ** 2 + (occ[:, 1] - p[1]) ** 2) + (occ[:, 2] - p[2]) ** 2
+            occ = np.compress(d2 <= reach * reach, occ, axis=0)
         best, best_r = None, -1.0
         near_cache: dict = {}
         for a in feasible:
@@ -330,7 +334,7 @@ class PRPPlanner(Planner):
             memory.counters["exploitation_advice"] += 1
         q = PlanningQuery(self.task.target_text, obs.rgb, tuple(feasible), memory.target_image, self.task.category,
                           exploit, explore, list(getattr(memory, "candidates", [])), self.cfg.fallback,
-                          self.task.id, memory.step)
+                          self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z)
         answer = self.llm.ask(q, memory.counters)
         memory.counters[f"chose_{answer.source}"] += 1
         memory.last = (obs.pose, answer.action)

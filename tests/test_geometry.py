@@ -1,0 +1,37 @@
+"""Candidate geometry from the agent's own depth sensor: range, body-frame offset, height."""
+import numpy as np
+import pytest
+
+from avos_core.geometry import region_geometry
+from avos_core.motion import action_toward_offset
+from avos_core.types import Action, Intrinsics, Pose
+
+
+def test_region_geometry_measures_range_offset_and_height():
+    intr = Intrinsics()  # 640 x 480, fx = fy = 320: 90 degrees across
+    depth = np.full((480, 640), 100.0, np.float32)  # sky
+    mask = np.zeros((480, 640), bool)
+    mask[200:280, 480:560] = True  # right of the centre, around the horizon
+    depth[mask] = 20.0
+    pose = Pose(5.0, 7.0, 30.0, yaw=90.0)  # facing +y: the region is ahead and to the right
+    rng, (ahead, left, up), height = region_geometry(depth, intr, pose, mask)
+    u = (520 - 320) / 320  # the region's centre column, in focal lengths
+    assert ahead == pytest.approx(20.0, abs=0.2)
+    assert left == pytest.approx(-20.0 * u, abs=0.3)
+    assert up == pytest.approx(0.0, abs=0.3)
+    assert rng == pytest.approx(20.0 * np.sqrt(1 + u * u), abs=0.3)
+    assert height == pytest.approx(80 / 320 * 20.0, abs=0.5)
+    cut = mask.copy()
+    cut[:10] = True
+    depth[cut] = 20.0
+    assert region_geometry(depth, intr, pose, cut)[2] is None  # cut off by the top of the image
+    assert region_geometry(np.full((480, 640), 100.0, np.float32), intr, pose, mask) == (None, None, None)
+
+
+def test_action_toward_an_offset():
+    moves = [Action.GO_FORWARD, Action.GO_LEFT, Action.GO_RIGHT, Action.GO_UP, Action.GO_DOWN, Action.TURN_LEFT,
+             Action.TURN_RIGHT]
+    assert action_toward_offset((30.0, 0.0, 0.0), moves, 10.0, 5.0) is Action.GO_FORWARD
+    assert action_toward_offset((2.0, -25.0, 0.0), moves, 10.0, 5.0) is Action.GO_RIGHT
+    assert action_toward_offset((0.0, 0.0, -20.0), moves, 10.0, 5.0) is Action.GO_DOWN
+    assert action_toward_offset((-30.0, 1.0, 0.0), moves, 10.0, 5.0) is Action.TURN_LEFT  # behind: turn to see it
