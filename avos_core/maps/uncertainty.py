@@ -50,9 +50,12 @@ class UncertaintyMap:
     def _delta(self, flat: np.ndarray, cam: np.ndarray, centers: np.ndarray | None = None) -> np.ndarray:
         c = self.grid.center(flat) if centers is None else centers
         rel = np.asarray(cam, np.float64) - c
-        face = (rel @ FACE_NORMALS.T) > 0
-        f = self.factor(np.linalg.norm(rel, axis=1))[:, None]
-        return self.values[flat] * (1.0 - f) * face
+        x, y, z = rel[:, 0], rel[:, 1], rel[:, 2]
+        # the same as (rel @ FACE_NORMALS.T) > 0 and np.linalg.norm(rel, axis=1), bit for bit
+        # (a +-1/0 dot product is the component itself; the norm adds x², y², z² in this order)
+        face = np.stack([x > 0, x < 0, y > 0, y < 0, z > 0, z < 0], axis=1)
+        f = self.factor(np.sqrt((x * x + y * y) + z * z))[:, None]
+        return self.values.take(flat, axis=0) * (1.0 - f) * face
 
     def reduction(self, flat: np.ndarray, cam: np.ndarray, centers: np.ndarray | None = None) -> float:
         """`centers` (the cells' centres) may be passed when the caller already has them."""

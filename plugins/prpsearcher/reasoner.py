@@ -71,7 +71,8 @@ class PRPReasoner(Reasoner):
         if len(live) == 0:
             return
         centres = cog.grid.center(live)
-        near = np.sum((centres - obs.pose.position) ** 2, axis=1) <= radius * radius
+        p = obs.pose.position  # np.sum(... ** 2, axis=1) term by term, in its order: the same sums, faster
+        near = ((centres[:, 0] - p[0]) ** 2 + (centres[:, 1] - p[1]) ** 2) + (centres[:, 2] - p[2]) ** 2 <= radius * radius
         if not np.any(near):
             return
         margin = self.cfg.visibility_margin
