@@ -39,8 +39,12 @@ def backproject(depth: np.ndarray, intr: Intrinsics, pose: Pose, stride: int = 1
 _RAYS: dict = {}  # (intrinsics, stride) -> (grid shape, camera rays, flat pixel ids), read-only
 
 
+SLACK = 0.25  # metres: how much nearer than now a move may pass an obstacle it is already closer to than the clearance
+
+
 def segment_blocked(points: np.ndarray, start: np.ndarray, end: np.ndarray, clearance: float) -> bool:
-    """True when any point lies within `clearance` of the segment start -> end."""
+    """True when the move start -> end passes nearer than `clearance` to a point, and nearer than the
+    start already is to the nearest point."""
     if len(points) == 0:
         return False
     seg = np.asarray(end, float) - np.asarray(start, float)
@@ -48,14 +52,20 @@ def segment_blocked(points: np.ndarray, start: np.ndarray, end: np.ndarray, clea
     rel = points - start
     t = np.clip((rel @ seg) / length2, 0.0, 1.0) if length2 > 0 else np.zeros(len(points))
     closest = start + t[:, None] * seg
-    return bool(np.any(np.sum((points - closest) ** 2, axis=1) < clearance * clearance))
+    d2 = np.sum((points - closest) ** 2, axis=1)
+    # a move may not come nearer to any point than `clearance`, nor (by more than the points'
+    # sampling noise) nearer than the UAV already is: some starts hover 1 m from a wall or the
+    # ground, and moving along or away from it must stay possible
+    limit = min(clearance, float(np.sqrt(np.min(np.sum(rel * rel, axis=1)))) - SLACK)
+    return bool(np.any(d2 < limit * limit)) if limit > 0 else False
 
 
 def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.ndarray, max_depth: float = 100.0,
-                    stride: int = 2) -> tuple[float | None, tuple[float, float, float] | None, float | None]:
+                    stride: int = 2) -> tuple[float | None, tuple[float, float, float] | None, float | None, float | None]:
     """Median straight-line range (metres) to the valid pixels of `mask`, the median offset of
-    those points as (ahead, left, up) metres in the agent's level body frame, and the region's
-    height (metres from its lowest to its highest point; None when the image edge cuts it off).
+    those points as (ahead, left, up) metres in the agent's level body frame, the region's height
+    (metres from its lowest to its highest point; None when the image edge cuts it off) and its
+    horizontal width (the larger spread of its points along or across the heading).
 
     Planar depth understates how far an object off the optical axis is (by up to 1/cos 45 deg at
     the image edge), and success is judged on straight-line distance, so targets are judged by range.
@@ -68,7 +78,7 @@ def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.nd
     d = depth[v, u].astype(np.float64)
     ok = np.isfinite(d) & (d > 0) & (d < max_depth - 1e-3)
     if not ok.any():
-        return None, None, None
+        return None, None, None, None
     x = (u[ok] + 0.5 - intr.cx) / intr.fx
     y = (v[ok] + 0.5 - intr.cy) / intr.fy
     cam = np.stack([x, y, np.ones_like(x)], axis=1) * d[ok][:, None]
@@ -80,5 +90,6 @@ def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.nd
     rows = np.flatnonzero(mask.any(axis=1))
     cut = rows[0] == 0 or rows[-1] == mask.shape[0] - 1
     lo, hi = np.percentile(world[:, 2], [2, 98])
+    a_lo, a_hi, l_lo, l_hi = *np.percentile(ahead, [2, 98]), *np.percentile(left, [2, 98])
     return (rng, (float(np.median(ahead)), float(np.median(left)), float(np.median(world[:, 2]))),
-            None if cut else float(hi - lo))
+            None if cut else float(hi - lo), float(max(a_hi - a_lo, l_hi - l_lo)))

@@ -106,13 +106,20 @@ class Candidate:
     mask: Optional[np.ndarray] = None  # HxW bool
     offset: Optional[tuple[float, float, float]] = None  # median (ahead, left, up) metres from the agent, level frame
     height: Optional[float] = None  # metres from the region's lowest to highest point; None when the view cuts it off
+    width: Optional[float] = None  # horizontal extent of the region's points, metres
 
     @classmethod
     def from_detection(cls, det: Any, i: int, obs: Any) -> "Candidate":
-        """Detection `i` of `det` with its range, offset and height from the agent's own depth sensor."""
-        rng, off, height = region_geometry(obs.depth, obs.intrinsics, obs.pose, det.masks[i], obs.max_depth)
+        """Detection `i` of `det` with its range, offset, height and width from the agent's own depth sensor."""
+        rng, off, height, width = region_geometry(obs.depth, obs.intrinsics, obs.pose, det.masks[i], obs.max_depth)
         return cls(tuple(float(b) for b in det.boxes[i]), det.labels[i], float(det.scores[i]), rng, det.masks[i], off,
-                   height)
+                   height, width)
+
+    @property
+    def reach(self) -> Optional[float]:
+        """Range to the object's middle, roughly: a wall 15 m away belongs to a building whose centre is
+        about half its width farther (success is judged at the object's centre)."""
+        return None if self.distance is None else self.distance + 0.5 * (self.width or 0.0)
 
     def describe(self) -> str:
         x0, y0, x1, y1 = (int(round(v)) for v in self.box)

@@ -14,7 +14,8 @@ def test_region_geometry_measures_range_offset_and_height():
     mask[200:280, 480:560] = True  # right of the centre, around the horizon
     depth[mask] = 20.0
     pose = Pose(5.0, 7.0, 30.0, yaw=90.0)  # facing +y: the region is ahead and to the right
-    rng, (ahead, left, up), height = region_geometry(depth, intr, pose, mask)
+    rng, (ahead, left, up), height, width = region_geometry(depth, intr, pose, mask)
+    assert width == pytest.approx(80 / 320 * 20.0, abs=0.5)
     u = (520 - 320) / 320  # the region's centre column, in focal lengths
     assert ahead == pytest.approx(20.0, abs=0.2)
     assert left == pytest.approx(-20.0 * u, abs=0.3)
@@ -25,7 +26,7 @@ def test_region_geometry_measures_range_offset_and_height():
     cut[:10] = True
     depth[cut] = 20.0
     assert region_geometry(depth, intr, pose, cut)[2] is None  # cut off by the top of the image
-    assert region_geometry(np.full((480, 640), 100.0, np.float32), intr, pose, mask) == (None, None, None)
+    assert region_geometry(np.full((480, 640), 100.0, np.float32), intr, pose, mask) == (None, None, None, None)
 
 
 def test_action_toward_an_offset():

@@ -40,7 +40,7 @@ class OfflineConfig:
     seed: int = 0  # seeds every random choice (with the task id and step the query carries)
     identify_threshold: float = 0.6  # confidence needed to call the target identified
     min_region_fraction: float = 0.0003  # a candidate smaller than this share of the view is trusted less
-    confirm_distance: float = 20.0  # metres of range; farther candidates are never confirmed (look-alikes from afar)
+    confirm_distance: float = 20.0  # metres to the candidate's middle (range + half its width); farther ones are never confirmed
     target_crop: float = 0.6  # central share of the target image taken as the target's appearance
     local_weight: float = 0.1  # weight of the ORB match rate vs colour (measured: adds nothing on citysim)
     text_colour_weight: float = 0.3  # weight of "has the colours the text names" when the text names colours
@@ -315,7 +315,7 @@ class OfflineLLM(LLM):
         no farther than `confirm_distance` (a look-alike is never confirmed from afar)."""
         best, best_i, best_ok = 0.0, -1, False
         for i, score in self._scored(target_image, view, text, category, candidates):
-            d = candidates[i].distance
+            d = getattr(candidates[i], "reach", candidates[i].distance)
             # no range: the region lies beyond the depth sensor's reach, far too far to confirm
             trust = 0.0 if d is None else min(1.0, self.cfg.confirm_distance / max(d, 1e-6))
             if score * trust > best:

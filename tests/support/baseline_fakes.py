@@ -32,7 +32,7 @@ class FakeKit:
             return self.related[cls]
         return 1.0 if cls in text else 0.0
 
-    def appearance(self, target_image, image, box=None, mask=None):
+    def appearance(self, target_image, image, box=None, mask=None, text=""):
         a = target_image.reshape(-1, 3).mean(axis=0)
         b = image.reshape(-1, 3).mean(axis=0)
         return float(np.clip(1.0 - np.abs(a - b).mean() / 255.0, 0.0, 1.0))
