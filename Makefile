@@ -4,12 +4,13 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 APT_PKGS := libusb-1.0-0 libgl1 libgomp1
+WORKERS ?= $(shell nproc 2>/dev/null || echo 1)  # episode processes of `make run` (results do not depend on it)
 export LITELLM_LOCAL_MODEL_COST_MAP := True
 
 .PHONY: run test bench setup system-deps clean
 
 run: $(STAMP)
-	$(BIN)/avos $(ARGS)
+	$(BIN)/avos runner.workers=$(WORKERS) $(ARGS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
