@@ -20,9 +20,10 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        # paths and URLs would nest job folders; result-neutral options do not name a job
+        # paths and URLs would nest job folders, an id list would make a name too long for the file
+        # system (every job of a sweep shares it); result-neutral options do not name a job
         exclude_keys: [hydra.run.dir, hydra.sweep.dir, runner.workers, runner.concurrency, runner.progress,
-                       llm.api_base, llm.cache_dir, dataset.cache_dir, dataset.path]
+                       llm.api_base, llm.cache_dir, dataset.cache_dir, dataset.path, dataset.ids]
   callbacks:
     sweep_summary:
       _target_: avos_core.sweep.SweepSummary
