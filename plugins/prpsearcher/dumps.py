@@ -22,11 +22,12 @@ def write_view(path: Path, obs, query, answer) -> None:
              f"explore: {query.exploration.action.value} r={query.exploration.probability:.3f}" if query.exploration
              else "explore: none",
              f"chosen: {answer.action.value} ({answer.source})"]
-    scale = max(0.35, img.shape[1] / 900)
+    scale = max(0.35, img.shape[1] / 1100)
+    step = int(30 * scale) + 4
+    # white on a darkened banner: outlined text blurs into two copies at this size
+    img[: step * len(lines) + 6] = (img[: step * len(lines) + 6] * 0.35).astype(np.uint8)
     for i, t in enumerate(lines):
-        y = int((i + 1) * 34 * scale) + 2
-        cv2.putText(img, t, (4, y), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3)
-        cv2.putText(img, t, (4, y), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1)
+        cv2.putText(img, t, (6, (i + 1) * step), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
     write_png(path, img)
 
 
