@@ -98,7 +98,7 @@ class DirectionScoreQuery(Query):
         out = []
         for i in range(len(self.sectors)):
             crop = self.crops[i] if i < len(self.crops) else self.view
-            look = float(kit.appearance(self.target_image, crop, text=self.target_text))
+            look = float(kit.appearance(self.target_image, crop))
             rel = _best_related(kit, self.labels[i] if i < len(self.labels) else [], self.target_text, self.category)
             out.append(round(10.0 * max(look, rel), 1))
         return out
@@ -142,7 +142,7 @@ class WMNavPlanQuery(Query):
         return WMNavPlan(f"explore {self.direction}", True)
 
     def answer_offline(self, kit: Any) -> WMNavPlan:
-        look = float(kit.appearance(self.target_image, self.view, text=self.target_text))
+        look = float(kit.appearance(self.target_image, self.view))
         seen = look >= self.visible_threshold
         rel = [c for c, r in zip(self.labels, _related(kit, self.labels, self.target_text, self.category)) if r >= 0.5]
         sub = f"approach the {rel[0]} {self.direction}" if rel else f"explore {self.direction}"
@@ -275,8 +275,9 @@ class ViewValueQuery(Query):
         return 0.0
 
     def answer_offline(self, kit: Any) -> float:
-        # the same OpenCV appearance comparison the offline target check uses (VLFM's BLIP-2 ITM stand-in)
-        return float(kit.appearance(self.target_image, self.view, text=self.target_text))
+        # the same OpenCV appearance comparison the offline target check uses (VLFM's BLIP-2 ITM stand-in),
+        # without the text's colours: the share of a colour in a whole view says nothing about the target
+        return float(kit.appearance(self.target_image, self.view))
 
 
 QUERY_KINDS: dict[str, type] = {q.kind: q for q in (FrontierScoreQuery, DirectionScoreQuery, WMNavPlanQuery,
