@@ -142,8 +142,11 @@ class WMNavPlanQuery(Query):
         return WMNavPlan(f"explore {self.direction}", True)
 
     def answer_offline(self, kit: Any) -> WMNavPlan:
+        # visible: the segmenter saw something of the target's class (or a look-alike), or the whole
+        # view looks like the target image (a close-up); the identification query then decides
         look = float(kit.appearance(self.target_image, self.view))
-        seen = look >= self.visible_threshold
+        seen = look >= self.visible_threshold or any(kit.target_like(c, self.target_text, self.category)
+                                                     for c in self.labels)
         rel = [c for c, r in zip(self.labels, _related(kit, self.labels, self.target_text, self.category)) if r >= 0.5]
         sub = f"approach the {rel[0]} {self.direction}" if rel else f"explore {self.direction}"
         return WMNavPlan(sub, seen)

@@ -68,6 +68,7 @@ class OfflineKit(Protocol):
     - ``identify(target_image, view, text, category, candidates)``: (identified, confidence, index)
     - ``sighting(target_image, view, text, category, candidates)``: index of the candidate that
       looks like the target at any distance, -1 when none
+    - ``target_like(label, text, category)``: whether a detected label is the target's class or a look-alike
     - ``default_action(feasible, rng)``: the documented action when no advice is taken
     - ``rng(*keys)``: a numpy Generator seeded from the configured seed and the keys
     """
@@ -89,6 +90,8 @@ class OfflineKit(Protocol):
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence["Candidate"]) -> int: ...
+
+    def target_like(self, label: str, text: str, category: Optional[str]) -> bool: ...
 
     def default_action(self, feasible: Sequence[Action], rng: np.random.Generator) -> Action: ...
 

@@ -37,6 +37,9 @@ class FakeKit:
         b = image.reshape(-1, 3).mean(axis=0)
         return float(np.clip(1.0 - np.abs(a - b).mean() / 255.0, 0.0, 1.0))
 
+    def target_like(self, label, text, category):
+        return label == self.target_class(text, category)
+
     def identify(self, target_image, view, text, category, candidates):
         for i, c in enumerate(candidates):
             if c.label == "car" and c.distance is not None and c.distance <= self.identify_within:
