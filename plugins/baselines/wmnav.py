@@ -91,6 +91,7 @@ class WMNavConfig(NavConfig):
     radius: float = 0.0  # directions are valued over voxels within this distance (m); 0: 3 * step_x
     always_identify: bool = False  # ask the target-identification query every step, not only when the plan says visible
     vertical: bool = True  # also value Go Up / Go Down from the voxels ahead above / below the UAV's level
+    commit_steps: int = 2  # after turning toward a direction, fly this many steps forward before choosing again (0: off)
 
 
 DIRECTIONS = ("ahead", "left", "right", "behind", "up", "down")
@@ -136,6 +137,14 @@ class WMNavPlanner(BaselinePlanner):
         values = self.direction_values(obs, memory)
         feasible = {d: v for d, v in values.items() if self.move_clear(obs, _DIR_ACTION[d], memory)}
         best = max(feasible, key=lambda d: (feasible[d], -DIRECTIONS.index(d)))
+        # a turn lowers the curiosity of what comes into view, so the best direction moves on at once
+        # and the UAV would spin in place: after a turn it first flies where it turned to
+        commit = getattr(memory, "wmnav_commit", 0)
+        if commit > 0 and "ahead" in feasible:
+            best = "ahead"
+        memory.wmnav_commit = max(0, commit - 1) if best == "ahead" else 0
+        if best in ("left", "right", "behind"):
+            memory.wmnav_commit = self.cfg.commit_steps
         labels = sorted({c for ls in getattr(memory, "sector_labels", []) for c in ls})
         plan = self.llm.ask(WMNavPlanQuery(self.task.target_text, self.target_image, obs.rgb, best, feasible[best], labels,
                                            category=self.task.category),
