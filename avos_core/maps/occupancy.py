@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avos_core.geometry import SLACK, pixel_rays
+from avos_core.geometry import pixel_rays, segment_blocked
 from avos_core.maps.grid import VoxelGrid
 from avos_core.types import Observation
 
@@ -135,11 +135,5 @@ class OccupancyMap:
         c = c[np.all((c >= lo) & (c <= hi), axis=1)]
         if len(c) == 0:
             return False
-        seg = end - start
-        L2 = float(seg @ seg)
-        t = np.clip(((c - start) @ seg) / L2, 0, 1) if L2 > 0 else np.zeros(len(c))
-        dist2 = np.sum((c - (start + t[:, None] * seg)) ** 2, axis=1)
-        r = clearance + 0.5 * float(self.grid.cell.max())
-        # no nearer than r, nor nearer than the UAV already is (see avos_core.geometry.segment_blocked)
-        limit = min(r, float(np.sqrt(np.min(np.sum((c - start) ** 2, axis=1)))) - SLACK)
-        return bool(np.any(dist2 < limit * limit)) if limit > 0 else False
+        # the shared rule on the cell centres, with half a cell more clearance
+        return segment_blocked(c, start, end, clearance + 0.5 * float(self.grid.cell.max()))
