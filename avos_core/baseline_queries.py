@@ -13,6 +13,7 @@ from typing import Any, ClassVar, Optional
 
 import numpy as np
 
+from avos_core.motion import INVERSE
 from avos_core.queries import ParseError, Query
 from avos_core.types import Action
 
@@ -163,7 +164,8 @@ class MatrixActionQuery(Query):
     """STMR: a top-down label matrix around the UAV plus the target text -> chain of thought and an action.
 
     The matrix is egocentric: row 0 is farthest ahead, the UAV sits in the centre cell marked
-    ``U``; ``.`` is free or unknown, ``#`` an obstacle, a number a landmark from the legend.
+    ``U``; ``.`` is free or unknown, ``*`` ground the UAV has already flown over, ``#`` an
+    obstacle, a number a landmark from the legend. Landmarks lists the nearest not yet visited.
     """
 
     kind: ClassVar[str] = "matrix_action"
@@ -175,6 +177,7 @@ class MatrixActionQuery(Query):
     actions: list[Action]  # the feasible actions
     altitude_m: float = 0.0
     category: Optional[str] = None
+    previous_action: Optional[Action] = None
 
     def variables(self) -> dict[str, str]:
         grid = "\n".join(" ".join(f"{c:>2}" for c in row) for row in self.matrix)
@@ -184,7 +187,8 @@ class MatrixActionQuery(Query):
         return {"target_text": self.target_text, "matrix": grid, "legend": legend, "landmarks": marks,
                 "cell_m": f"{self.cell_m:g}", "size": f"{len(self.matrix)}x{len(self.matrix[0]) if self.matrix else 0}",
                 "actions": ", ".join(a.value for a in self.actions), "altitude": f"{self.altitude_m:.0f}",
-                "category": self.category or "unknown"}
+                "category": self.category or "unknown",
+                "previous_action": self.previous_action.value if self.previous_action else "none"}
 
     def parse(self, text: str) -> MatrixAction:
         m = None
@@ -203,8 +207,22 @@ class MatrixActionQuery(Query):
     def fallback(self) -> MatrixAction:
         return MatrixAction(self.actions[0] if self.actions else Action.TURN_LEFT, "fallback")
 
+    def open_direction(self) -> str:
+        """The egocentric quarter of the matrix with the most unvisited free or unknown cells (ties: ahead)."""
+        g = np.asarray(self.matrix, dtype=object)
+        n = len(g)
+        if n == 0:
+            return "ahead"
+        r, c = np.mgrid[0:n, 0:n]
+        fwd, left = n / 2.0 - r - 0.5, n / 2.0 - c - 0.5
+        b = np.degrees(np.arctan2(left, fwd))
+        quarter = np.where(np.abs(b) <= 45, 0, np.where(np.abs(b) >= 135, 3, np.where(b > 0, 1, 2)))
+        count = np.bincount(quarter[g == "."], minlength=4)
+        return ("ahead", "left", "right", "behind")[int(np.argmax(count))]
+
     def answer_offline(self, kit: Any) -> MatrixAction:
-        """Step-by-step like the prompt asks: rate landmarks, head for the best one, else explore ahead."""
+        """Step-by-step like the prompt asks: rate the unvisited landmarks, head for the best one, else
+        explore the most open quarter of the matrix; never undo the previous action."""
         thoughts = []
         best, best_score = None, 0.0
         classes = sorted({m[0] for m in self.landmarks})
@@ -214,34 +232,39 @@ class MatrixActionQuery(Query):
             s = rel.get(m[0], 0.0) / (1.0 + m[1] / (10.0 * self.cell_m))
             if s > best_score:
                 best, best_score = m, s
+        allowed = [a for a in self.actions if a is not INVERSE.get(self.previous_action)] or list(self.actions)
         if best is not None and rel.get(best[0], 0.0) >= 0.3:
             c, d, w = best[:3]
             top = best[3] if len(best) > 3 else None
             thoughts.append(f"The {c} {d:.0f} m {w} is the landmark most related to '{self.target_text}'.")
             if d <= 2.0 * self.cell_m and top is not None and self.altitude_m - top > 2.0 * self.cell_m \
-                    and Action.GO_DOWN in self.actions:
+                    and Action.GO_DOWN in allowed:
                 thoughts.append(f"It is close but {self.altitude_m - top:.0f} m below me; descend.")
                 action = Action.GO_DOWN
             else:
-                action = _action_for_direction(w, self.actions)
+                action = _action_for_direction(w, allowed)
         else:
-            thoughts.append("No mapped landmark relates to the target; explore new ground ahead.")
-            action = _action_for_direction("ahead", self.actions)
+            w = self.open_direction()
+            thoughts.append(f"No unvisited landmark relates to the target; explore the open ground {w}.")
+            action = _action_for_direction(w, allowed)
         thoughts.append(f"Action: {action.value}")
         return MatrixAction(action, " ".join(thoughts))
 
 
 def _action_for_direction(direction: str, actions: list[Action]) -> Action:
+    # a UAV blocked ahead climbs or slides past before it gives up the direction
     prefs = {
-        "ahead": [Action.GO_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT],
-        "ahead-left": [Action.GO_FORWARD, Action.GO_LEFT, Action.TURN_LEFT],
-        "ahead-right": [Action.GO_FORWARD, Action.GO_RIGHT, Action.TURN_RIGHT],
+        "ahead": [Action.GO_FORWARD, Action.GO_UP, Action.GO_LEFT, Action.GO_RIGHT, Action.TURN_LEFT, Action.TURN_RIGHT],
+        "ahead-left": [Action.GO_FORWARD, Action.GO_LEFT, Action.TURN_LEFT, Action.GO_UP],
+        "ahead-right": [Action.GO_FORWARD, Action.GO_RIGHT, Action.TURN_RIGHT, Action.GO_UP],
         "left": [Action.TURN_LEFT, Action.GO_LEFT],
         "right": [Action.TURN_RIGHT, Action.GO_RIGHT],
+        "behind-left": [Action.TURN_LEFT, Action.GO_LEFT],
+        "behind-right": [Action.TURN_RIGHT, Action.GO_RIGHT],
         "behind": [Action.TURN_LEFT, Action.TURN_RIGHT],
         "here": [Action.GO_DOWN, Action.TURN_LEFT],
     }.get(direction, [Action.GO_FORWARD, Action.TURN_LEFT])
-    for a in prefs + [Action.TURN_LEFT]:
+    for a in prefs + [Action.TURN_LEFT, Action.TURN_RIGHT]:
         if a in actions:
             return a
     return actions[0] if actions else Action.TURN_LEFT

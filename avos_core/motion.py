@@ -6,6 +6,14 @@ import numpy as np
 from avos_core.types import Action, Pose, SceneInfo, normalize_yaw
 
 TURN_DEG = 90.0
+# the move that takes another back (Go Forward has none: there is no Go Backward)
+INVERSE = {Action.TURN_LEFT: Action.TURN_RIGHT, Action.TURN_RIGHT: Action.TURN_LEFT, Action.GO_LEFT: Action.GO_RIGHT,
+           Action.GO_RIGHT: Action.GO_LEFT, Action.GO_UP: Action.GO_DOWN, Action.GO_DOWN: Action.GO_UP}
+
+
+def pose_key(p: Pose) -> tuple:
+    """A pose rounded so that the same lattice pose reached by different moves compares equal."""
+    return (round(p.x, 1), round(p.y, 1), round(p.z, 1), round(p.yaw))
 
 
 def apply_action(pose: Pose, action: Action, step_x: float, step_z: float) -> Pose:

@@ -146,7 +146,7 @@ def test_stmr_matrix_puts_a_landmark_where_it_is(tasks):
     obs = sim.reset(task)
     agent.reset(task.view())
     agent.perceiver.perceive(obs, agent.memory)
-    grid, legend, marks, cell = agent.planner.matrix(obs, agent.memory)
+    grid, legend, marks, cell, _ = agent.planner.matrix(obs, agent.memory)
     n = len(grid)
     assert grid[n // 2][n // 2] == "U"
     assert "building" in legend.values()
@@ -157,6 +157,29 @@ def test_stmr_matrix_puts_a_landmark_where_it_is(tasks):
     assert next(m[3] for m in marks if m[0] == "building") == pytest.approx(20.0, abs=5.0)  # the box is 20 m tall
     assert 25.0 <= d <= 45.0
     assert next(m[2] for m in marks if m[0] == "building").startswith("ahead")
+
+
+def test_stmr_gives_up_a_landmark_it_cannot_get_nearer_and_marks_its_trail(tasks):
+    agent = make_agent("stmr", FakeLLM(kit=NeverKit()))
+    task = tasks[0]
+    agent.reset(task.view())
+    p = agent.planner
+    cell = 5.0
+    for _ in range(p.cfg.patience - 1):
+        p._track([("building", 23.0, "ahead")], [np.array([30.0, 0.0])], cell)
+    assert p.given_up == []
+    p._track([("building", 23.0, "ahead")], [np.array([30.0, 0.0])], cell)
+    assert len(p.given_up) == 1 and np.allclose(p.given_up[0], [30.0, 0.0])
+    # a landmark that comes nearer while listed is being reached, not given up
+    for d in (60.0, 50.0, 40.0, 30.0, 25.0, 21.0, 20.5):
+        p._track([("car", d, "ahead")], [np.array([100.0, 0.0])], cell)
+    assert len(p.given_up) == 1
+    sim = BoxesSim(BoxesConfig(width=128, height=96))
+    obs = sim.reset(task)
+    agent.perceiver.perceive(obs, agent.memory)
+    grid, *_ = p.matrix(obs, agent.memory)
+    n = len(grid)
+    assert grid[n // 2][n // 2 + 1] == "*" and grid[0][0] == "."  # the UAV's surroundings are visited ground
 
 
 def test_refused_move_is_not_repeated(tasks):

@@ -90,6 +90,30 @@ def test_matrix_action_offline_heads_for_the_related_landmark():
     assert q.answer_offline(FakeKit()).action is Action.GO_DOWN  # right there but far below
 
 
+def test_matrix_action_offline_never_undoes_its_last_move_and_explores_open_ground():
+    moves = [Action.GO_FORWARD, Action.GO_UP, Action.GO_LEFT, Action.GO_RIGHT, Action.TURN_LEFT, Action.TURN_RIGHT]
+    # the car is on the right but the UAV just turned left: turning back is the loop it must avoid
+    q = MatrixActionQuery("a red car", [["U"]], {"1": "car"}, [("car", 30.0, "right")], 5.0, moves,
+                          previous_action=Action.TURN_LEFT)
+    assert q.answer_offline(FakeKit()).action is Action.GO_RIGHT
+    q.previous_action = None
+    assert q.answer_offline(FakeKit()).action is Action.TURN_RIGHT
+    q.landmarks = [("car", 30.0, "behind-left")]
+    assert q.answer_offline(FakeKit()).action is Action.TURN_LEFT
+    # blocked ahead: climb over rather than turn away from the landmark
+    q.actions, q.landmarks = [a for a in moves if a is not Action.GO_FORWARD], [("car", 30.0, "ahead")]
+    assert q.answer_offline(FakeKit()).action is Action.GO_UP
+    # nothing related: the quarter of the matrix with the most unvisited cells (here on the left)
+    grid = [["*"] * 6 for _ in range(6)]
+    for r in range(6):
+        grid[r][0] = grid[r][1] = "."
+    grid[3][3] = "U"
+    q = MatrixActionQuery("a red car", grid, {}, [], 5.0, moves)
+    assert q.open_direction() == "left"
+    a = q.answer_offline(FakeKit())
+    assert a.action is Action.TURN_LEFT and "left" in a.reasoning
+
+
 def test_view_value_parse():
     q = ViewValueQuery("a red car", IMG, IMG)
     assert q.parse("0.35") == 0.35

@@ -141,3 +141,26 @@ def test_open_air_early_out_agrees_with_the_full_sweep():
     fast = city.moves_blocked(P0, P1, 0.5)
     assert 0.05 < fast.mean() < 0.95
     assert np.array_equal(fast, city._swept(P0, P1, 0.5))
+
+
+def test_frame_cache_serves_a_pose_flown_again_with_the_same_read_only_bits():
+    city = build_city("1", 0)
+    _, pose = facade_pose(city, 4.0)
+    cached, fresh = make_sim(), make_sim(frame_cache=0)
+    a = [cached.reset(task(pose))]
+    b = [fresh.reset(task(pose))]
+    # a refused move, two turns away and two back: the poses repeat, the frames must too
+    for act in (Action.GO_FORWARD, Action.TURN_LEFT, Action.TURN_LEFT, Action.TURN_RIGHT, Action.TURN_RIGHT):
+        a.append(cached.step(act).observation)
+        b.append(fresh.step(act).observation)
+    assert a[1].rgb is a[0].rgb and a[4].depth is a[2].depth  # served from the cache
+    assert a[2].rgb is not a[0].rgb  # another yaw is another frame
+    for x, y in zip(a, b):
+        assert x.pose == y.pose
+        for f in ("rgb", "depth"):
+            assert np.array_equal(getattr(x, f), getattr(y, f))
+        assert np.array_equal(x.segmentation.instance, y.segmentation.instance)
+    with pytest.raises(ValueError):
+        a[0].rgb[0, 0] = 0  # an agent cannot change what the next visit sees
+    with pytest.raises(AvosError, match="simulator.frame_cache"):
+        make_sim(frame_cache=-1)

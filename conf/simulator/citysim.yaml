@@ -7,3 +7,4 @@ clearance: 0.5
 seed: ${seed}
 shadows: false
 threads: 0
+frame_cache: 8

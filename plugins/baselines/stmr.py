@@ -11,7 +11,8 @@ import numpy as np
 from avos_core.baseline_queries import MatrixActionQuery
 from avos_core.errors import AvosError
 from avos_core.interfaces import Memory
-from avos_core.types import Action, Observation
+from avos_core.motion import pose_key, predict
+from avos_core.types import Action, Observation, Pose
 
 from plugins.baselines.common import BaselinePlanner, NavConfig, require_map
 
@@ -33,6 +34,9 @@ class STMRConfig(NavConfig):
     window: int = 20  # the label matrix is window x window cells around the UAV (STMR: about 20x20)
     cell: float = 0.0  # metres per matrix cell; 0: step_x / 2
     max_landmarks: int = 10  # nearest landmark instances listed with distance, direction and top height
+    visit_radius: float = 20.0  # metres: matrix cells this near a past position are "visited" (the success radius)
+    revisit_window: int = 16  # moves back to a pose of this many last steps are not offered (0: off)
+    patience: int = 6  # a landmark listed this many steps without getting a cell nearer is given up (0: never)
 
 
 class STMRPlanner(BaselinePlanner):
@@ -45,6 +49,16 @@ class STMRPlanner(BaselinePlanner):
         super().reset(task, memory)
         if self.cfg.window < 4 or self.cfg.window > 60:
             raise AvosError(f"invalid config agent.planner.window={self.cfg.window}; valid: 4 to 60")
+        if self.cfg.revisit_window < 0:
+            raise AvosError(f"invalid config agent.planner.revisit_window={self.cfg.revisit_window}; valid: >= 0")
+        if self.cfg.patience < 0:
+            raise AvosError(f"invalid config agent.planner.patience={self.cfg.patience}; valid: >= 0")
+        if self.cfg.visit_radius < 0:
+            raise AvosError(f"invalid config agent.planner.visit_radius={self.cfg.visit_radius}; valid: >= 0 (metres)")
+        self.trail: list[Pose] = []
+        self.last_action = None
+        self.given_up: list[np.ndarray] = []  # xy of landmarks the UAV could not get near
+        self.pursuits: dict[tuple, tuple[int, float]] = {}  # listed landmark cell -> (steps listed, first distance)
 
     def top_down(self, memory: Memory) -> tuple[np.ndarray, np.ndarray]:
         """Per map column: the label of the highest labelled voxel (-1 none), its top height, and the voxel states."""
@@ -72,15 +86,21 @@ class STMRPlanner(BaselinePlanner):
         lab = np.where(ok, top[ijk[:, 0], ijk[:, 1]], -1)
         tops = height[ijk[:, 0], ijk[:, 1]]
         occ = np.where(ok, state.reshape(-1)[flat] == 2, True)
-        codes = np.where(lab >= 0, (lab + 1).astype(str), np.where(occ, "#", "."))
+        # the trail, so the model (like STMR's, which sees its history) need not revisit ground
+        radius = self.cfg.visit_radius
+        trail = np.asarray([p.position[:2] for p in self.trail] + self.given_up + [obs.pose.position[:2]], float)
+        gap = np.min(np.sum((pts.reshape(-1, 3)[:, None, :2] - trail[None]) ** 2, axis=2), axis=1)
+        visited = gap <= radius * radius
+        codes = np.where(lab >= 0, (lab + 1).astype(str), np.where(occ, "#", np.where(visited, "*", ".")))
         codes = codes.reshape(n, n)
         centre = n // 2
         codes[centre, centre] = "U"
         used = np.unique(lab[lab >= 0])
         legend = {str(int(i) + 1): m.classes[int(i)] for i in used}
-        # nearest landmark instance per class, with distance and direction
-        sel = np.flatnonzero(lab >= 0)
+        # nearest landmark instance per class not yet visited, with distance and direction
+        sel = np.flatnonzero((lab >= 0) & ~visited)
         marks: list[tuple[str, float, str, float]] = []
+        xy: list[np.ndarray] = []
         if len(sel):
             d = np.hypot(fwd.ravel()[sel], left.ravel()[sel])
             b = np.degrees(np.arctan2(left.ravel()[sel], fwd.ravel()[sel]))
@@ -93,15 +113,38 @@ class STMRPlanner(BaselinePlanner):
                     continue
                 seen.add(cls)
                 marks.append((cls, float(d[i]), str(names[i]), float(tops[sel[i]])))
+                xy.append(pts.reshape(-1, 3)[sel[i], :2])
                 if len(marks) >= self.cfg.max_landmarks:
                     break
-        return [list(row) for row in codes], legend, marks, cell
+        return [list(row) for row in codes], legend, marks, cell, xy
+
+    def _track(self, marks: list[tuple], xy: list[np.ndarray], cell: float) -> None:
+        """Give up landmarks listed for `patience` steps that came no nearer (inside or behind an
+        obstacle): they count as visited from then on, as a model would stop chasing them."""
+        if not self.cfg.patience:
+            return
+        now = {}
+        for m, p in zip(marks, xy):
+            key = (round(float(p[0]) / cell), round(float(p[1]) / cell))
+            steps, first = self.pursuits.get(key, (0, m[1]))
+            if steps + 1 >= self.cfg.patience and m[1] > first - cell:
+                self.given_up.append(np.asarray(p, float))
+                continue
+            now[key] = (steps + 1, first)
+        self.pursuits = now
 
     def choose(self, obs: Observation, memory: Memory) -> tuple[Action, dict]:
-        grid, legend, marks, cell = self.matrix(obs, memory)
+        grid, legend, marks, cell, xy = self.matrix(obs, memory)
+        self._track(marks, xy, cell)
         actions = [a for a in Action.moves() if self.move_clear(obs, a, memory)]
+        # a model that remembers where it was does not fly a loop; without this the offline
+        # answer circled an unreachable landmark cell between two poses for the whole episode
+        recent = {pose_key(p) for p in self.trail[-self.cfg.revisit_window:]} if self.cfg.revisit_window else set()
+        actions = [a for a in actions if pose_key(predict(obs.pose, a, self.scene)) not in recent] or actions
         q = MatrixActionQuery(self.task.target_text, grid, legend, marks, cell, actions, float(obs.pose.z),
-                              self.task.category)
+                              self.task.category, self.last_action)
         ans = self.llm.ask(q, memory.counters)
         memory.counters["landmarks_in_window"] += len(marks)
+        self.trail.append(obs.pose)
+        self.last_action = ans.action
         return ans.action, {"reasoning": ans.reasoning[-300:]}

@@ -1,6 +1,7 @@
 """The `citysim` simulator: a procedural city, ray-cast sensors, swept moves, the success oracle."""
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Optional
 
@@ -27,6 +28,7 @@ class CitySimConfig:
     seed: int = 0  # scene seed for citysim tasks whose scene_seed is null
     shadows: bool = False  # cast sun shadows (one more ray per lit pixel, about 1.6x the frame time)
     threads: int = result_neutral(0)  # ray-casting threads (0: all cores)
+    frame_cache: int = result_neutral(8)  # frames kept for poses flown again (refused moves, turning back); 0: off
 
 
 def task_seed(task: Task, default: int) -> Optional[int]:
@@ -50,6 +52,8 @@ class CitySim(Simulator):
             raise AvosError(f"simulator.width / simulator.height must be >= 8, got {cfg.width}x{cfg.height}")
         if cfg.clearance < 0:
             raise AvosError(f"simulator.clearance must be >= 0, got {cfg.clearance}")
+        if cfg.frame_cache < 0:
+            raise AvosError(f"simulator.frame_cache must be >= 0, got {cfg.frame_cache}")
         if cfg.min_target_pixels < 1:
             raise AvosError(f"simulator.min_target_pixels must be >= 1, got {cfg.min_target_pixels}")
         self.intr = Intrinsics().scaled(cfg.width, cfg.height)
@@ -59,6 +63,7 @@ class CitySim(Simulator):
         self.pose: Optional[Pose] = None
         self.target_id: Optional[int] = None
         self._last: Optional[tuple[Pose, np.ndarray]] = None  # the instance image of the last observation
+        self._frames: "OrderedDict[Pose, tuple]" = OrderedDict()  # exact pose -> read-only frame, newest last
 
     def check_task(self, task: Task) -> Optional[str]:
         if task_seed(task, self.cfg.seed) is None:
@@ -76,6 +81,7 @@ class CitySim(Simulator):
         if self.city is not city:
             self.city = city
             self.renderer = Renderer(city, self.intr, nthreads=self.cfg.threads, shadows=self.cfg.shadows)
+            self._frames.clear()
         self.task = task
         sc = task.scene
         finite = np.all(np.isfinite([sc.x_min, sc.x_max, sc.y_min, sc.y_max, sc.z_min, sc.z_max]))
@@ -92,9 +98,27 @@ class CitySim(Simulator):
 
     def observe(self) -> Observation:
         assert self.renderer is not None and self.pose is not None, "call reset() first"
-        rgb, depth, inst, sem = self.renderer.render(self.pose)
+        rgb, depth, inst, sem = self._frame(self.pose)
         self._last = (self.pose, inst)
         return Observation(rgb, depth, self.pose, self.intr, Segmentation(inst, sem, VOCABULARY), max_depth=MAX_DEPTH)
+
+    def _frame(self, pose: Pose) -> tuple:
+        """The rendered frame at exactly `pose`, from the cache when flown there lately.
+
+        Frames are the same bits either way; they are read-only so no agent can change a cached one.
+        """
+        hit = self._frames.get(pose)
+        if hit is not None:
+            self._frames.move_to_end(pose)
+            return hit
+        frame = self.renderer.render(pose)
+        if self.cfg.frame_cache:
+            for a in frame:
+                a.flags.writeable = False
+            self._frames[pose] = frame
+            while len(self._frames) > self.cfg.frame_cache:
+                self._frames.popitem(last=False)
+        return frame
 
     def step(self, action: Action) -> StepOutcome:
         assert self.task is not None and self.pose is not None and self.city is not None, "call reset() first"
@@ -125,5 +149,6 @@ class CitySim(Simulator):
         return self.renderer.count_visible(self.pose, self.target_id)
 
     def close(self) -> None:
+        self._frames.clear()
         self.renderer = None
         self.city = None

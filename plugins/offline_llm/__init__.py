@@ -237,7 +237,10 @@ class OfflineLLM(LLM):
         ys, xs = np.nonzero(mask)
         crop = (slice(ys.min(), ys.max() + 1), slice(xs.min(), xs.max() + 1))
         feats = (self._hist(target_image, mask), self._orb_desc(target_image[crop], mask[crop]))
-        self._target_cache = {key: (target_image, *feats)}
+        # a few entries: one agent may ask about the task's image and a resized copy of it in turn
+        if len(self._target_cache) >= 4:
+            self._target_cache.pop(next(iter(self._target_cache)))
+        self._target_cache[key] = (target_image, *feats)
         return feats
 
     def appearance(self, target_image: np.ndarray, image: np.ndarray, box: Any = None, mask: Any = None,

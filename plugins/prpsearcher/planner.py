@@ -13,14 +13,12 @@ from avos_core.geometry import segment_blocked
 from avos_core.interfaces import Memory, Planner
 from avos_core.maps import ATTENUATIONS, UncertaintyMap, VoxelGrid, project, render_depth, visible_in_depth, \
     visible_in_observation
-from avos_core.motion import action_toward, in_bounds_moves, predict
+from avos_core.motion import INVERSE, action_toward, in_bounds_moves, pose_key, predict
 from avos_core.queries import FALLBACKS, Advice, PlanningQuery
 from avos_core.types import Action, Decision, Observation, Pose, TaskView
 
 from plugins.prpsearcher import dumps
 
-INVERSE = {Action.TURN_LEFT: Action.TURN_RIGHT, Action.TURN_RIGHT: Action.TURN_LEFT, Action.GO_LEFT: Action.GO_RIGHT,
-           Action.GO_RIGHT: Action.GO_LEFT, Action.GO_UP: Action.GO_DOWN, Action.GO_DOWN: Action.GO_UP}
 from plugins.prpsearcher.common import timed
 
 
@@ -203,21 +201,17 @@ class PRPPlanner(Planner):
         return U.reduction(flat[vis], pose.position, np.compress(vis, c, axis=0))
 
     # -- feasibility ------------------------------------------------------------------------
-    @staticmethod
-    def _key(p: Pose) -> tuple:
-        return (round(p.x, 1), round(p.y, 1), round(p.z, 1), round(p.yaw))
-
     def _feasible(self, obs: Observation, memory: Memory) -> list[Action]:
         pose, s = obs.pose, self.task.scene
         last = memory.last
         if last is not None and last[1] not in (Action.TURN_LEFT, Action.TURN_RIGHT) \
-                and self._key(last[0]) == self._key(pose):
-            memory.blocked.add((self._key(pose), last[1]))  # the simulator refused that move from here
+                and pose_key(last[0]) == pose_key(pose):
+            memory.blocked.add((pose_key(pose), last[1]))  # the simulator refused that move from here
         pts = getattr(memory, "points", np.zeros((0, 3)))
         pts = pts[:: max(1, len(pts) // 4000)] if len(pts) else pts
         out = []
         for a in in_bounds_moves(pose, s):
-            if (self._key(pose), a) in memory.blocked:
+            if (pose_key(pose), a) in memory.blocked:
                 continue
             if a not in (Action.TURN_LEFT, Action.TURN_RIGHT):
                 end = predict(pose, a, s).position
@@ -301,8 +295,8 @@ class PRPPlanner(Planner):
         memory.goal = goal
         last = memory.last[1] if memory.last is not None else None
         # never advise a move back to a pose of the last few steps: cycling sees nothing new
-        recent = {self._key(p) for p in memory.trajectory[-self.cfg.revisit_window - 1:-1]}
-        towards = [a for a in feasible if self._key(predict(obs.pose, a, self.task.scene)) not in recent]
+        recent = {pose_key(p) for p in memory.trajectory[-self.cfg.revisit_window - 1:-1]}
+        towards = [a for a in feasible if pose_key(predict(obs.pose, a, self.task.scene)) not in recent]
         towards = [a for a in towards if a is not INVERSE.get(last)] or feasible
         advice = action_toward(obs.pose, goal, self.task.scene, towards)
         if memory.goal_steps > 0 and last is not None and INVERSE.get(advice) is last:
