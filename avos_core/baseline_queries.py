@@ -164,8 +164,9 @@ class MatrixActionQuery(Query):
     """STMR: a top-down label matrix around the UAV plus the target text -> chain of thought and an action.
 
     The matrix is egocentric: row 0 is farthest ahead, the UAV sits in the centre cell marked
-    ``U``; ``.`` is free or unknown, ``*`` ground the UAV has already flown over, ``#`` an
-    obstacle, a number a landmark from the legend. Landmarks lists the nearest not yet visited.
+    ``U``; ``.`` is free or unknown, ``*`` ground already covered (flown near, or a landmark
+    given up), ``#`` an obstacle, a number a landmark from the legend. Landmarks lists the
+    nearest ones not yet covered.
     """
 
     kind: ClassVar[str] = "matrix_action"
