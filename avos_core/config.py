@@ -62,6 +62,8 @@ class DatasetConfig:
     category: Any = result_neutral(default_factory=list)  # building, vehicle, shop, ...: one value or a list
     scene: Any = result_neutral(default_factory=list)  # scene ids: one value or a list
     ids: Any = result_neutral(default_factory=list)  # explicit task ids: one value or a list
+    sample: Optional[int] = result_neutral(None)  # draw N tasks at random after the filters, stratified by difficulty
+    sample_seed: int = result_neutral(0)  # the seed of that draw
 
 
 def _with_name(cls: type, name: str) -> type:

@@ -215,7 +215,7 @@ def select_tasks(cfg: DictConfig) -> list[Task]:
     dc: DatasetConfig = dataset.cfg
     tasks = dataset.load()
     return filter_tasks(tasks, limit=dc.limit, difficulty=as_list(dc.difficulty), category=as_list(dc.category),
-                        scene=as_list(dc.scene), ids=as_list(dc.ids))
+                        scene=as_list(dc.scene), ids=as_list(dc.ids), sample=dc.sample, sample_seed=dc.sample_seed)
 
 
 def run(cfg: DictConfig, run_dir: Path, console=None) -> dict[str, Any]:

@@ -164,8 +164,9 @@ def load_task_file(path: str | Path, scenes_path: str | Path | None = None, imag
 
 
 def filter_tasks(tasks: Iterable[Task], limit: Optional[int] = None, difficulty: Iterable[str] = (),
-                 category: Iterable[str] = (), scene: Iterable[str] = (), ids: Iterable[str] = ()) -> list[Task]:
-    """Apply the dataset filters (each an allow-list; empty = all), then the limit."""
+                 category: Iterable[str] = (), scene: Iterable[str] = (), ids: Iterable[str] = (),
+                 sample: Optional[int] = None, sample_seed: int = 0) -> list[Task]:
+    """Apply the dataset filters (each an allow-list; empty = all), then the sample, then the limit."""
     diffs, cats, scenes, idset = set(difficulty), set(category), set(scene), set(ids)
     bad = diffs - set(DIFFICULTIES)
     if bad:
@@ -182,11 +183,30 @@ def filter_tasks(tasks: Iterable[Task], limit: Optional[int] = None, difficulty:
         missing = idset - {t.id for t in out}
         if missing:
             raise AvosError(f"dataset.ids: no task with id(s) {sorted(missing)[:10]}")
+    if sample is not None:
+        out = stratified_sample(out, sample, sample_seed)
     if limit is not None:
         if limit < 0:
             raise AvosError("dataset.limit must be >= 0")
         out = out[:limit]
     return out
+
+
+def stratified_sample(tasks: list[Task], n: int, seed: int) -> list[Task]:
+    """`n` tasks drawn at random within each difficulty, in proportion to the difficulties' shares
+    (largest remainders), kept in their original order; the same seed gives the same draw."""
+    if not 0 <= n <= len(tasks):
+        raise AvosError(f"dataset.sample must be between 0 and the {len(tasks)} tasks the other filters keep, got {n}")
+    groups: dict[str, list[int]] = {}
+    for i, t in enumerate(tasks):
+        groups.setdefault(t.difficulty, []).append(i)
+    names = sorted(groups)
+    share = np.array([n * len(groups[d]) / len(tasks) for d in names]) if tasks else np.zeros(0)
+    take = np.floor(share).astype(int)
+    take[np.argsort(-(share - take), kind="stable")[: n - int(take.sum())]] += 1
+    rng = np.random.default_rng(seed)
+    keep = sorted(i for d, k in zip(names, take) for i in rng.choice(groups[d], size=int(k), replace=False))
+    return [tasks[i] for i in keep]
 
 
 # The paper's published distribution of its 2,420 tasks (difficulty table and category figure).

@@ -114,3 +114,30 @@ def test_a_run_stopped_early_exits_3_and_resumes(boxes_tasks, tmp_path):
     assert len(read_jsonl(out / "results.jsonl")) < 6
     run_avos(*BOXES_ARGS, "runner.retry_errors=true", f"hydra.run.dir={out}", tasks=boxes_tasks, check=True)
     assert len(read_jsonl(out / "results.jsonl")) == 6
+
+
+def test_sample_keeps_the_difficulty_mix_and_is_seeded(boxes_tasks, tmp_path):
+    import pytest
+
+    from avos_core.errors import AvosError
+    from avos_core.tasks import filter_tasks
+    from avos_core.types import Pose, Task
+    from plugins.citysim.scenes import scene_info
+
+    mix = ["easy"] * 55 + ["medium"] * 30 + ["hard"] * 15
+    tasks = [Task(str(i), scene_info("1"), d, "", "a thing", (0.0, 0.0, 0.0), Pose(0, 0, 0, 0, 0))
+             for i, d in enumerate(mix)]
+    a = filter_tasks(tasks, sample=20, sample_seed=3)
+    assert [t.difficulty for t in a].count("easy") == 11 and [t.difficulty for t in a].count("hard") == 3
+    assert [int(t.id) for t in a] == sorted(int(t.id) for t in a)  # original order kept
+    assert a == filter_tasks(tasks, sample=20, sample_seed=3)
+    assert a != filter_tasks(tasks, sample=20, sample_seed=4)
+    assert len(filter_tasks(tasks, sample=7, difficulty=["hard"])) == 7
+    with pytest.raises(AvosError, match="dataset.sample"):
+        filter_tasks(tasks, sample=101)
+    # through the command line, before the limit
+    out = tmp_path / "run"
+    run_avos(*BOXES_ARGS, "dataset.sample=4", "dataset.limit=3", f"hydra.run.dir={out}", tasks=boxes_tasks, check=True)
+    assert len(read_jsonl(out / "results.jsonl")) == 3
+    p = run_avos(*BOXES_ARGS, "dataset.sample=99", f"hydra.run.dir={tmp_path / 'bad'}", tasks=boxes_tasks)
+    assert p.returncode != 0 and "dataset.sample" in p.stderr
