@@ -157,6 +157,10 @@ def test_stmr_matrix_puts_a_landmark_where_it_is(tasks):
     assert next(m[3] for m in marks if m[0] == "building") == pytest.approx(20.0, abs=5.0)  # the box is 20 m tall
     assert 25.0 <= d <= 45.0
     assert next(m[2] for m in marks if m[0] == "building").startswith("ahead")
+    bare = make_agent("stmr", FakeLLM(kit=NeverKit()), max_landmarks=0)  # the landmark ablation
+    bare.reset(task.view())
+    bare.perceiver.perceive(obs, bare.memory)
+    assert bare.planner.matrix(obs, bare.memory)[2] == []
 
 
 def test_stmr_gives_up_a_landmark_it_cannot_get_nearer_and_marks_its_trail(tasks):

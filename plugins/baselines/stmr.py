@@ -33,7 +33,7 @@ class STMRConfig(NavConfig):
 
     window: int = 20  # the label matrix is window x window cells around the UAV (STMR: about 20x20)
     cell: float = 0.0  # metres per matrix cell; 0: step_x / 2
-    max_landmarks: int = 10  # nearest landmark instances listed with distance, direction and top height
+    max_landmarks: int = 10  # nearest landmark instances listed with distance, direction and top height (0: none)
     visit_radius: float = 20.0  # metres: matrix cells this near a past position are "visited" (the success radius)
     revisit_window: int = 16  # moves back to a pose of this many last steps are not offered (0: off)
     patience: int = 6  # a landmark listed this many steps without getting a cell nearer is given up (0: never)
@@ -49,6 +49,8 @@ class STMRPlanner(BaselinePlanner):
         super().reset(task, memory)
         if self.cfg.window < 4 or self.cfg.window > 60:
             raise AvosError(f"invalid config agent.planner.window={self.cfg.window}; valid: 4 to 60")
+        if self.cfg.max_landmarks < 0:
+            raise AvosError(f"invalid config agent.planner.max_landmarks={self.cfg.max_landmarks}; valid: >= 0")
         if self.cfg.revisit_window < 0:
             raise AvosError(f"invalid config agent.planner.revisit_window={self.cfg.revisit_window}; valid: >= 0")
         if self.cfg.patience < 0:
@@ -108,14 +110,14 @@ class STMRPlanner(BaselinePlanner):
             order = np.argsort(d, kind="stable")
             seen = set()
             for i in order:
+                if len(marks) >= self.cfg.max_landmarks:
+                    break
                 cls = m.classes[int(lab[sel[i]])]
                 if cls in seen:
                     continue
                 seen.add(cls)
                 marks.append((cls, float(d[i]), str(names[i]), float(tops[sel[i]])))
                 xy.append(pts.reshape(-1, 3)[sel[i], :2])
-                if len(marks) >= self.cfg.max_landmarks:
-                    break
         return [list(row) for row in codes], legend, marks, cell, xy
 
     def _track(self, marks: list[tuple], xy: list[np.ndarray], cell: float) -> None:
