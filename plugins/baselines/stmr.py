@@ -58,7 +58,6 @@ class STMRPlanner(BaselinePlanner):
         if self.cfg.visit_radius < 0:
             raise AvosError(f"invalid config agent.planner.visit_radius={self.cfg.visit_radius}; valid: >= 0 (metres)")
         self.trail: list[Pose] = []
-        self.last_action = None
         self.given_up: list[np.ndarray] = []  # xy of landmarks the UAV could not get near
         self.pursuits: dict[tuple, tuple[int, float]] = {}  # listed landmark cell -> (steps listed, first distance)
 
@@ -144,9 +143,8 @@ class STMRPlanner(BaselinePlanner):
         recent = {pose_key(p) for p in self.trail[-self.cfg.revisit_window:]} if self.cfg.revisit_window else set()
         actions = [a for a in actions if pose_key(predict(obs.pose, a, self.scene)) not in recent] or actions
         q = MatrixActionQuery(self.task.target_text, grid, legend, marks, cell, actions, float(obs.pose.z),
-                              self.task.category, self.last_action)
+                              self.task.category, self.prev[1] if self.prev else None)
         ans = self.llm.ask(q, memory.counters)
         memory.counters["landmarks_in_window"] += len(marks)
         self.trail.append(obs.pose)
-        self.last_action = ans.action
         return ans.action, {"reasoning": ans.reasoning[-300:]}
