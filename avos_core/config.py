@@ -56,6 +56,8 @@ class RunnerConfig:
     # an episode in which more than this share of the LLM answers were fallbacks is an error, not a
     # result (a failing endpoint must not pass for a weak method); None: never
     max_fallback_share: Optional[float] = 0.5
+    backend: str = result_neutral("local")  # where episodes run: local (process pool) or a plugin's (ray); checked at start
+    ray: dict[str, Any] = result_neutral(default_factory=dict)  # options of the ray backend (plugins/ray_backend)
 
     def validate(self) -> None:
         if self.success_radius <= 0:

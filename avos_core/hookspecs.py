@@ -49,3 +49,8 @@ def config_search_path():
 @hookspec
 def summarize_sweep(sweep_dir, runs):
     """Write extra summaries for a finished multirun; ``runs`` are the runs' metrics dicts."""
+
+
+@hookspec
+def episode_backends():
+    """Return ``{name: Backend subclass}``: where episodes can run (``runner.backend``), besides ``local``."""

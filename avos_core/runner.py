@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from avos_core import metrics as M
 from avos_core import plugins
 from avos_core.config import DatasetConfig, RunnerConfig, as_list, build, build_agent, fingerprint, runner_config, validate
-from avos_core.errors import AvosError, BudgetExceeded
+from avos_core.errors import AvosError, BudgetExceeded, InvalidConfig
 from avos_core.interfaces import KINDS, LLM, Agent, Simulator
 from avos_core.results import ResultsStore
 from avos_core.tasks import filter_tasks
@@ -247,7 +247,7 @@ class Worker:
 _worker: Optional[Worker] = None
 
 
-def _init_process(cfg_yaml: str, run_dir: str, direct: list[tuple[str, str]], path: list[str]) -> None:
+def init_worker(cfg_yaml: str, run_dir: str, direct: list[tuple[str, str]], path: list[str]) -> None:
     global _worker
     import importlib
     import sys
@@ -263,7 +263,8 @@ def _init_process(cfg_yaml: str, run_dir: str, direct: list[tuple[str, str]], pa
     _worker = Worker.create(OmegaConf.create(cfg_yaml), Path(run_dir))
 
 
-def _run_in_process(tasks: list[Task]) -> list[dict[str, Any]]:
+def run_worker(tasks: list[Task]) -> list[dict[str, Any]]:
+    """The records of `tasks`, run by this process's worker; fewer than asked when the LLM budget ran out."""
     assert _worker is not None
     out: list[dict[str, Any]] = []
     _worker.run(tasks, out.append, threading.Event())
@@ -311,6 +312,7 @@ def run(cfg: DictConfig, run_dir: Path, console=None) -> dict[str, Any]:
     validate_config(cfg)
     tasks = select_tasks(cfg)
     fp, cfg_data = fingerprint(cfg)
+    backend = _backend(cfg, run_dir, rc, console)
     # every component is built once before the run dir is touched: a constructor's check (a bad
     # theta) fails the run at start, never in an episode, and leaves no run.json behind
     worker = Worker.create(cfg, run_dir)
@@ -324,7 +326,8 @@ def run(cfg: DictConfig, run_dir: Path, console=None) -> dict[str, Any]:
     except BaseException:
         worker.close()
         raise
-    if rc.workers > 1:
+    in_driver = rc.backend == "local" and rc.workers == 1
+    if not in_driver:
         worker.close()
     if rc.retry_errors:
         store.drop_errors()
@@ -351,9 +354,9 @@ def run(cfg: DictConfig, run_dir: Path, console=None) -> dict[str, Any]:
             record(rec)
             advance(stats)
 
-        if rc.workers > 1:
+        if not in_driver:
             if todo:
-                _run_pool(cfg, run_dir, rc, todo, on_result, stop)
+                backend.run(todo, on_result, stop)
         else:
             try:
                 worker.run(todo, on_result, stop)
@@ -372,35 +375,84 @@ def run(cfg: DictConfig, run_dir: Path, console=None) -> dict[str, Any]:
     return result
 
 
-def _run_pool(cfg: DictConfig, run_dir: Path, rc: RunnerConfig, todo: list[Task],
-              on_result: Callable[[dict[str, Any]], None], stop: threading.Event) -> None:
-    cfg_yaml = OmegaConf.to_yaml(cfg, resolve=True)
-    chunk = max(1, rc.concurrency)
-    batches = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
-    ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(rc.workers, mp_context=ctx, initializer=_init_process,
-                                initargs=(cfg_yaml, str(run_dir), plugins.direct_plugins(), list(sys.path))) as ex:
-        futures = {ex.submit(_run_in_process, b): b for b in batches}
-        try:
-            for f in cf.as_completed(futures):
-                try:
-                    recs = f.result()
-                except Exception as exc:  # a worker that died: its episodes are recorded as errors
-                    recs = [error_result(t, str(cfg.agent.get("name", "agent")), rc, exc) for t in futures[f]]
-                    seg = cfg.get("segmenter")  # the agent would have had it (build_agent hands it to every stage)
-                    priv = bool(seg and getattr(plugins.get("segmenter", seg.name), "privileged", False))
-                    for rec in recs:
-                        rec["privileged_perception"] = priv
-                for rec in recs:
-                    on_result(rec)
-                if stop.is_set():
-                    for g in futures:
-                        g.cancel()
-                    break
-        except KeyboardInterrupt:
-            for g in futures:
-                g.cancel()
-            raise
+class Backend:
+    """Where the episodes of a run execute (``runner.backend``). The driver (`run`) stays the only
+    writer of the run dir: a backend hands every finished episode's record to `on_result`, in the
+    driver's process, and stops handing out episodes once `stop` is set. Constructed before the run
+    dir is touched, so a bad option or a missing library fails at start."""
+
+    def __init__(self, cfg: DictConfig, run_dir: Path, rc: RunnerConfig, console: Any):
+        self.cfg, self.run_dir, self.rc, self.console = cfg, run_dir, rc, console
+
+    def run(self, todo: list[Task], on_result: Callable[[dict[str, Any]], None], stop: threading.Event) -> None:
+        raise NotImplementedError
+
+    def batches(self, todo: list[Task]) -> list[list[Task]]:
+        """One batch per hand-out: as many tasks as a worker runs at once."""
+        chunk = max(1, self.rc.concurrency)
+        return [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
+
+    def worker_args(self) -> tuple[str, str, list[tuple[str, str]], list[str]]:
+        """What `init_worker` needs in a worker process: the resolved config, the run dir, the plugins
+        the driver registered by hand and its import path."""
+        return (OmegaConf.to_yaml(self.cfg, resolve=True), str(Path(self.run_dir).resolve()),
+                plugins.direct_plugins(), list(sys.path))
+
+    def lost(self, batch: list[Task], exc: BaseException) -> list[dict[str, Any]]:
+        """The error records of episodes whose worker died."""
+        recs = [error_result(t, str(self.cfg.agent.get("name", "agent")), self.rc, exc) for t in batch]
+        seg = self.cfg.get("segmenter")  # the agent would have had it (build_agent hands it to every stage)
+        priv = bool(seg and getattr(plugins.get("segmenter", seg.name), "privileged", False))
+        for rec in recs:
+            rec["privileged_perception"] = priv
+        return recs
+
+
+def backends() -> dict[str, type]:
+    """``runner.backend`` name -> Backend class: the built-in ``local`` pool and those plugins add."""
+    plugins.load_plugins()
+    found: dict[str, type] = {"local": LocalPool}
+    for table in reversed(plugins.pm.hook.episode_backends()):
+        found.update(table or {})
+    return found
+
+
+def _backend(cfg: DictConfig, run_dir: Path, rc: RunnerConfig, console: Any) -> Backend:
+    table = backends()
+    if rc.backend not in table:
+        raise InvalidConfig("backend", rc.backend, sorted(table), where="runner")
+    return table[rc.backend](cfg, run_dir, rc, console)
+
+
+class LocalPool(Backend):
+    """``runner.workers`` processes on this machine; a process that dies takes its episodes with it
+    (recorded as errors, run again with ``runner.retry_errors``)."""
+
+    def run(self, todo: list[Task], on_result: Callable[[dict[str, Any]], None], stop: threading.Event) -> None:
+        ctx = mp.get_context("spawn")
+        with cf.ProcessPoolExecutor(self.rc.workers, mp_context=ctx, initializer=init_worker,
+                                    initargs=self.worker_args()) as ex:
+            futures = {ex.submit(run_worker, b): b for b in self.batches(todo)}
+            try:
+                self._collect(futures, on_result, stop)
+            except KeyboardInterrupt:
+                for g in futures:
+                    g.cancel()
+                raise
+
+    def _collect(self, futures: dict[cf.Future, list[Task]], on_result: Callable[[dict[str, Any]], None],
+                 stop: threading.Event) -> None:
+        for f in cf.as_completed(futures):
+            try:
+                recs = f.result()
+            except Exception as exc:  # a worker that died: its episodes are recorded as errors
+                recs = self.lost(futures[f], exc)
+            for rec in recs:
+                on_result(rec)
+            if stop.is_set():
+                for g in futures:
+                    g.cancel()
+                return
 
 
 class _progress:
