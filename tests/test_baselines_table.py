@@ -31,12 +31,12 @@ def test_table_is_in_paper_order_with_human_first_and_missing_runs_named(tmp_pat
     out = table.write(tmp_path, rs)
     md = (tmp_path / "main_table.md").read_text()
     rows = [ln.split("|")[1].strip() for ln in md.split("## SR ordering")[0].splitlines() if ln.startswith("| ") and "Method" not in ln]
-    assert rows == ["Human", "RE", "FBE", "STMR (missing)", "PRPSearcher"]
+    assert rows == ["Human (not run)", "RE", "FBE", "STMR (missing)", "PRPSearcher"]  # no agent=human run (tests/test_web.py fills it)
     assert "STMR: missing (boom)" in md and table.HUMAN_NOTE in md
     assert "ours: PRPSearcher (50.0) > FBE (10.0) > RE (5.0)" in md
     assert out["tau"] == 1.0 and out["tau_p"] == pytest.approx(1 / 3)  # 3 methods: 1 of the 6 orders, two-sided
     assert "Kendall tau-b over the methods in both: 1.00 (two-sided p = 0.333)" in md
-    assert (tmp_path / "main_table.csv").read_text().splitlines()[1].startswith("Human,-")
+    assert (tmp_path / "main_table.csv").read_text().splitlines()[1].startswith("Human (not run),-")
     assert "\\begin{tabular}" in (tmp_path / "main_table.tex").read_text()
     assert (tmp_path / "main_table.png").stat().st_size > 1000
 

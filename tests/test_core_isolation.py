@@ -24,7 +24,8 @@ from avos_core.tasks import load_task_file
 from avos_core.types import Task, TaskView
 
 ROOT = Path(__file__).resolve().parent.parent
-AGENTS = group_options("agent")
+# agent=human waits for a person at each step: tests/test_web.py flies it through its page
+AGENTS = [a for a in group_options("agent") if a != "human"]
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -45,7 +45,8 @@ from plugins.citysim.render import Renderer, target_image
 from plugins.citysim.scenes import scene_info
 
 ROOT = Path(__file__).resolve().parent.parent
-AGENTS = group_options("agent")
+# agent=human waits for a person at each step: tests/test_web.py flies it through its page
+AGENTS = [a for a in group_options("agent") if a != "human"]
 TARGET = 258  # a white car of citysim scene 1, city seed 0, seen from START with other objects in view
 START = Pose(-2.0, 20.0, 6.0, 180.0, 0.0)
 SMALL = ["simulator.width=160", "simulator.height=120", "simulator.threads=1", "runner.save_trace=true",

@@ -12,7 +12,8 @@ import pytest
 from avos_core.cli import group_options
 
 SUPPORT = Path(__file__).resolve().parent / "support"
-AGENTS = group_options("agent")
+# agent=human waits for a person at each step: tests/test_web.py flies it through its page
+AGENTS = [a for a in group_options("agent") if a != "human"]
 TIMING = ("wall_time_s",)
 
 

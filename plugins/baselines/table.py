@@ -1,5 +1,6 @@
 """The main comparison table: the core sweep summary re-labelled in the paper's Table 2 order,
-with the Human row (left empty until a human-play run exists) and the paper's numbers beside ours.
+with the Human row (pooled from the `agent=human` runs under outputs/ on the same dataset, "not
+run" when there is none) and the paper's numbers beside ours.
 
 Written by the `summarize_sweep` hook for any sweep whose runs are agents of the main table
 (so `avos -m agent=re,fbe,...` gets it too), as main_table.{md,csv,tex}. The paired comparisons
@@ -7,11 +8,14 @@ are the ones the core summary computed (each run's ``paired``, avos_core/sweep.p
 """
 from __future__ import annotations
 
+import json
+import os
 from pathlib import Path
 from typing import Any
 
 from avos_core import metrics as M
 from avos_core import stats
+from avos_core.results import RESULTS, RUN_META, read_results
 
 # agent name -> row label, in the paper's Table 2 order (VLFM is not in the paper)
 ROWS = {
@@ -34,7 +38,44 @@ PAPER = {
     "prpsearcher_wo_exploitation": (10.41, 48.63, 8.23, 116.57), "prpsearcher_wo_exploration": (49.19, 37.37, 39.06, 80.16),
     "prpsearcher": (53.50, 35.26, 40.57, 64.86),
 }
-HUMAN_NOTE = "Human: no human-play run yet (separate issue); the row is a placeholder."
+HUMAN_NOTE = "Human: not run (fly tasks with `avos agent=human`, docs/web.md; its runs on this dataset fill the row)"
+
+
+def _dataset_of(run_dir: Path) -> Any:
+    meta = run_dir / RUN_META
+    try:
+        return (json.loads(meta.read_text()).get("config") or {}).get("dataset") if meta.is_file() else None
+    except json.JSONDecodeError:
+        return None
+
+
+def human_runs(roots: list[Path], dataset: Any) -> tuple[list[Path], list[dict[str, Any]]]:
+    """The agent=human run dirs under `roots` on `dataset` (its result-affecting options, as in
+    run.json) and their episodes pooled, the last record of a task kept: people fly a few tasks
+    per session, so the row is over every task flown so far."""
+    dirs, by_task = [], {}
+    for root in roots:
+        for d, subdirs, files in os.walk(root):
+            subdirs[:] = sorted(x for x in subdirs if x not in (".hydra", "visuals"))
+            if RESULTS not in files or _dataset_of(Path(d)) != dataset:
+                continue
+            recs = [r for r in read_results(Path(d)) if r.get("agent") == "human"]
+            if recs:
+                dirs.append(Path(d))
+                by_task.update({r["task_id"]: r for r in recs})
+    return dirs, list(by_task.values())
+
+
+def _human_row(sweep_dir: Path, runs: list[dict[str, Any]]) -> tuple[dict[str, Any] | None, str]:
+    dataset = next((d for d in (_dataset_of(Path(r["dir"])) for r in runs) if d is not None), None)
+    roots = [Path("outputs").resolve()] + [p for p in Path(sweep_dir).resolve().parents if p.name == "outputs"]
+    dirs, recs = human_runs(list(dict.fromkeys(r for r in roots if r.is_dir())), dataset) if dataset else ([], [])
+    if not recs:
+        return None, HUMAN_NOTE
+    m = M.compute(recs)
+    m["agent"] = "human"
+    return m, (f"Human: {len(recs)} tasks flown by people in {len(dirs)} agent=human run(s) on this dataset "
+               "(the other rows are over every task of the sweep)")
 
 
 def _agent_of(run: dict[str, Any]) -> str | None:
@@ -58,11 +99,14 @@ def _empty() -> dict[str, Any]:
     return {"groups": {g: {} for g in M.GROUPS}}
 
 
-def rows(runs: list[dict[str, Any]]) -> tuple[list[tuple[str, dict[str, Any]]], list[str]]:
-    """(label, metrics) in the paper's order, Human first (empty metrics), and notes on missing runs."""
+def rows(runs: list[dict[str, Any]], human: tuple[dict[str, Any] | None, str] = (None, HUMAN_NOTE)
+         ) -> tuple[list[tuple[str, dict[str, Any]]], list[str]]:
+    """(label, metrics) in the paper's order, Human first (`human`: its metrics or None, and its
+    note), and notes on missing runs."""
     by_agent = {_agent_of(r): r for r in runs}
-    out: list[tuple[str, dict[str, Any]]] = [(ROWS["human"], by_agent.get("human", {}).get("metrics") or _empty())]
-    notes = [] if "human" in by_agent else [HUMAN_NOTE]
+    metrics, note = human
+    out: list[tuple[str, dict[str, Any]]] = [(ROWS["human"] if metrics else "Human (not run)", metrics or _empty())]
+    notes = [note]
     for agent, label in ROWS.items():
         if agent == "human" or agent not in by_agent:
             continue
@@ -96,7 +140,7 @@ def kendall_tau(a: dict[str, float], b: dict[str, float]) -> tuple[float, float]
 def write(sweep_dir: Path, runs: list[dict[str, Any]]) -> dict[str, Any]:
     from avos_core.sweep import paired_table
 
-    table, notes = rows(runs)
+    table, notes = rows(runs, _human_row(sweep_dir, runs))
     extra = M.shown_counters(table)
     md = ["# Main table (Table 2 layout)", "", "SR with its 95% Wilson interval.", "", M.render(table, "md", extra)]
     ours = [(a, r["metrics"]["groups"]["total"]["SR"]) for a, r in ((_agent_of(r), r) for r in runs)
