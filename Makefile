@@ -4,15 +4,16 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 APT_PKGS := libusb-1.0-0 libgl1 libgomp1 libegl1 libegl-mesa0 libgl1-mesa-dri  # the last three: headless OpenGL (EGL + llvmpipe) for the raster renderer
+TEST_APT_PKGS := chromium  # only for `make test`: tests/test_web_browser.py drives it with Playwright (no browser download)
 WORKERS ?= $(shell nproc 2>/dev/null || echo 1)  # episode processes of `make run` (results do not depend on it)
 export LITELLM_LOCAL_MODEL_COST_MAP := True
 
-.PHONY: run test bench setup system-deps clean
+.PHONY: run test bench setup system-deps test-deps clean
 
 run: $(STAMP)
 	$(BIN)/avos runner.workers=$(WORKERS) $(ARGS)
 
-test: $(STAMP)
+test: $(STAMP) test-deps
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 bench: $(STAMP)
@@ -20,8 +21,8 @@ bench: $(STAMP)
 
 setup: $(STAMP)
 
-system-deps:
-	@missing=""; for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+system-deps test-deps:
+	@missing=""; for p in $(if $(filter test-deps,$@),$(TEST_APT_PKGS),$(APT_PKGS)); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing system packages:$$missing"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \

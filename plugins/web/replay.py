@@ -66,9 +66,10 @@ class World:
         self.sim, self.tasks, self.why = None, {}, ""
         cfg = _load_config(run_dir)
         sim_name = str(OmegaConf.select(cfg, "simulator.name", default="")) if cfg is not None else ""
+        if cfg is None:
+            self.why = "the run's tasks cannot be loaded: the run dir has neither .hydra/config.yaml nor run.json"
+            return
         try:
-            if cfg is None:
-                raise ValueError("the run dir has neither .hydra/config.yaml nor run.json")
             dataset = build("dataset", cfg.dataset, "dataset")
             self.tasks = {t.id: t for t in dataset.load()}
         except Exception as exc:  # a dataset that is gone: the trace is still shown
@@ -164,7 +165,7 @@ class Replay:
             s = t.scene
             info = {"text": t.target_text, "target": list(t.target_position), "start": list(t.start_pose.position),
                     "bounds": [s.x_min, s.x_max, s.y_min, s.y_max, s.z_min, s.z_max],
-                    "optimal_path_length": t.optimal_path_length, "image": t.target_image is not None}
+                    "optimal_path_length": t.optimal_path_length}
         why = world.why or ("" if t is not None else f"task {task!r} is not in the run's dataset any more")
         if not why and not rec.get("trace"):
             why = "the run kept no trace (runner.save_trace=false): only the start view is re-rendered"
@@ -177,9 +178,10 @@ class Replay:
     def target_image(self, root: int, path: str, task: str) -> bytes:
         d = confine(self.roots, root, path, RESULTS)
         t = self._world(d).tasks.get(task)
-        if t is None or t.target_image is None:
+        image = t.view().target_image if t is not None else None
+        if image is None:
             raise RequestError(404, f"the target image of task {task!r} is not available")
-        return png(t.target_image)
+        return png(image)
 
     def frame(self, root: int, path: str, task: str, step: int) -> bytes:
         d = confine(self.roots, root, path, RESULTS)
