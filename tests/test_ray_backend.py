@@ -30,7 +30,7 @@ import avos_testkit  # noqa: E402
 # tests/support/repro_runs.py's small citysim runs (8 tasks of citysim_mini, 12 steps, 160x120)
 CITY = ["dataset=citysim_mini", "++dataset.limit=8", "++runner.progress=false", "++runner.step_limit=12",
         "++simulator.width=160", "++simulator.height=120"]
-AGENTS = ["prpsearcher", "fbe_paper"]  # the method and a baseline; all 12 agent configs: bench/bench_ray.py --same
+AGENTS = ["prpsearcher"]  # the paper's method (LLM, segmenter, maps); all 12 agent configs: bench/bench_ray.py --same
 RAY = ["++runner.backend=ray", "++runner.workers=2"]
 TIMING = ("wall_time_s",)
 
