@@ -94,7 +94,7 @@ class GroundedSamSegmenter(Segmenter):
         with self._lock:
             found = self.models.detect(obs.rgb, unique)
             masks = self.models.masks(obs.rgb, found.boxes)
-        keep = masks.reshape(len(masks), -1).any(axis=1)  # an empty mask locates nothing
+        keep = masks.reshape(len(masks), h * w).any(axis=1)  # an empty mask locates nothing
         return Detections(masks[keep], found.boxes[keep].astype(np.float64), [unique[i] for i in found.prompt[keep]],
                           found.scores[keep].astype(np.float64))
 
