@@ -108,7 +108,7 @@ class Session:
         self.episode = 0
         self.last_task: Optional[str] = None  # flown, outcome not yet acknowledged
         self.seen = time.monotonic()
-        self.outcome_shown = True
+        self.told_done = False
 
 
 class Hub:
@@ -164,7 +164,7 @@ class Hub:
         with self.cond:
             for sess in self.sessions.values():
                 if sess.slot is slot and sess.episode == slot.episode:
-                    sess.slot, sess.last_task, sess.outcome_shown = None, slot.task_id, False
+                    sess.slot, sess.last_task = None, slot.task_id
             slot.state, slot.owner, slot.frame = "over", None, b""
             self.cond.notify_all()
 
@@ -199,13 +199,13 @@ class Hub:
                 rec = self._record(sess.last_task)
                 if rec is None:
                     return {"state": "judging", "task": sess.last_task}
-                sess.outcome_shown = True
                 return {"state": "over", "task": sess.last_task, "outcome": _outcome(rec)}
             if sess.slot is None:
                 self._claim(sess)
             slot = sess.slot
             if slot is None:
                 busy = sum(1 for x in self.slots if x.state == "flying" and x.owner)
+                sess.told_done = self.finished
                 return {"state": "done" if self.finished else "waiting", "others_flying": busy}
             return {"state": "flying", "episode": slot.episode, "step": slot.step, "trail": slot.trail,
                     "message": slot.message, **slot.public}
@@ -252,18 +252,23 @@ class Hub:
 
     # ---- lifetime ----
     def linger(self) -> None:
-        """At exit: keep serving until every page that flew has seen its last outcome (at most linger_s)."""
+        """At exit: keep serving until every open page was told the run is done (at most linger_s)."""
         with self.cond:
             self.finished = True
-            waiting = any(not s.outcome_shown for s in self.sessions.values())
-        if waiting and self.linger_s > 0:
+            self.cond.notify_all()
+        if self._untold() and self.linger_s > 0:
             print(f"avos web: all tasks done; serving the last outcome at {self.url} for up to {self.linger_s:.0f} s "
                   "(Ctrl-C to quit)", file=sys.stderr)
             deadline = time.monotonic() + self.linger_s
             with self.cond:
-                while time.monotonic() < deadline and any(not s.outcome_shown for s in self.sessions.values()):
+                while time.monotonic() < deadline and self._untold():
                     self.cond.wait(0.5)
         self.stop()
+
+    def _untold(self) -> bool:
+        """Pages seen lately that have not shown "done" yet (a closed tab stops counting)."""
+        now = time.monotonic()
+        return any(not s.told_done and now - s.seen < max(self.claim_timeout_s, 5.0) for s in self.sessions.values())
 
     @property
     def url(self) -> str:

@@ -22,6 +22,8 @@ async function loadList() {
   table($("runs"), ["run", "agent", "n", "SR"], L.runs.map((r) =>
     [`<a href="#${q({run: r.path, root: r.root})}">${esc(r.path)}</a>`, esc(r.agent), r.n ?? "", num(r.SR)]));
   table($("sweeps"), ["sweep"], L.sweeps.map((s) => [`<a href="#${q({sweep: s.path, root: s.root})}">${esc(s.path)}</a>`]));
+  if (!L.runs.length) $("runs").innerHTML = "<tr><td>no run dir (results.jsonl) under the roots</td></tr>";
+  if (!L.sweeps.length) $("sweeps").innerHTML = "<tr><td>none</td></tr>";
 }
 
 const GROUPS = ["easy", "medium", "hard", "total"];
@@ -82,8 +84,8 @@ function panel(el, E, label) {
   const tr = E.record.trace || [], t = E.task;
   el.innerHTML = `<div class="card"><h3>${esc(label)}</h3>
     <div>${E.render.ok ? "" : `<span class="msg">${esc(E.render.why)}</span>`}</div>
-    <img class="view frame" alt="re-rendered view"><div class="step-info"></div>
-    <div class="row"><canvas class="traj" width="320" height="320"></canvas><canvas class="dist" width="320" height="160"></canvas></div></div>`;
+    <img class="frame" alt="re-rendered view"><div class="step-info"></div>
+    <div class="row"><canvas class="traj" width="220" height="220"></canvas><canvas class="dist" width="212" height="160"></canvas></div></div>`;
   const img = el.querySelector(".frame"), info = el.querySelector(".step-info");
   const poses = [t.start ? [...t.start, 0] : null, ...tr.map((s) => s.pose)].filter(Boolean);
   const dists = tr.map((s) => s.distance);
@@ -120,17 +122,17 @@ function drawTraj(c, t, poses, k, nearest) {
   if (nearest && poses[nearest]) { g.strokeStyle = "#e67e22"; g.beginPath(); g.arc(px(poses[nearest][0]), py(poses[nearest][1]), 7, 0, 7); g.stroke(); }
   dot(poses[k], "#000", 4);
   g.fillStyle = "#333"; g.font = "11px sans-serif";
-  g.fillText("green start, red target, orange nearest, black now", 10, 12);
+  g.fillText("start green, target red, nearest orange", 10, 12);
 }
 
 function drawDist(c, d, k) {
   const g = c.getContext("2d"); g.clearRect(0, 0, c.width, c.height);
   if (!d.length) return;
-  const hi = Math.max(...d, 20), px = (i) => 30 + i * (c.width - 40) / Math.max(d.length, 1), py = (v) => c.height - 15 - v * (c.height - 30) / hi;
+  const hi = 1.15 * Math.max(...d, 20), px = (i) => 30 + i * (c.width - 40) / Math.max(d.length, 1), py = (v) => c.height - 15 - v * (c.height - 30) / hi;
   g.strokeStyle = "#aaa"; g.setLineDash([4, 3]); g.beginPath(); g.moveTo(30, py(20)); g.lineTo(c.width - 10, py(20)); g.stroke(); g.setLineDash([]);
   g.strokeStyle = "#2a6fdb"; g.beginPath(); d.forEach((v, i) => (i ? g.lineTo(px(i + 1), py(v)) : g.moveTo(px(1), py(v)))); g.stroke();
   g.strokeStyle = "#c0392b"; g.beginPath(); g.moveTo(px(k), 5); g.lineTo(px(k), c.height - 15); g.stroke();
-  g.fillStyle = "#333"; g.font = "11px sans-serif"; g.fillText(`distance to target (m) per step; dashed 20 m; max ${hi.toFixed(0)}`, 30, 12);
+  g.fillStyle = "#333"; g.font = "11px sans-serif"; g.fillText("distance to target (m); dashed: 20 m", 30, 12);
 }
 
 let timer = null;
