@@ -303,3 +303,18 @@ def test_the_main_tables_human_row_comes_from_human_runs(flown, tmp_path, monkey
     (flights / "run.json").write_text(json.dumps(other))
     table.write(sweep, runs)
     assert "| Human (not run) |" in (sweep / "main_table.md").read_text()
+
+
+def test_the_human_planner_holds_no_segmenter_and_no_llm_even_when_the_run_has_them(tmp_path):
+    from avos_core.runner import Worker
+
+    plugins.load_plugins()
+    w = Worker.create(_compose(["agent=human", "dataset=citysim_mini", "+agent.planner.port=0",
+                                "+agent.planner.linger_s=0", f"+agent.planner.run_dir={tmp_path}"]), tmp_path)
+    try:
+        _, agent = w.slots[0]
+        assert w.cfg.segmenter.name == "gt" and w.llm is not None  # the default run has both
+        assert agent.planner.segmenter is None and agent.planner.llm is None  # what feeds the page
+    finally:
+        agent.planner.hub.stop()
+        w.close()

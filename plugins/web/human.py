@@ -327,7 +327,8 @@ class HumanPlanner(Planner):
     Config = HumanConfig
 
     def __init__(self, cfg: HumanConfig, llm: Any = None, segmenter: Any = None):
-        super().__init__(cfg, llm=llm, segmenter=segmenter)
+        # the person needs neither; a held gt segmenter would put ground truth within the agent's reach
+        super().__init__(cfg, llm=None, segmenter=None)
         self.hub = hub_for(cfg)
         self.slot = self.hub.new_slot()
 
