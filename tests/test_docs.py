@@ -102,7 +102,7 @@ def test_runner_and_dataset_fields_are_documented(cls):
 def cli_options() -> list[tuple[str, str]]:
     bindir = Path(sys.executable).parent
     out = []
-    for cmd in ("avos-plugins", "avos-summarize", "avos-dataset"):
+    for cmd in ("avos-plugins", "avos-summarize", "avos-dataset", "avos-web"):
         exe = bindir / cmd
         helps = [subprocess.run([str(exe), "--help"], capture_output=True, text=True).stdout]
         usage = helps[0].split("\n\n")[0]  # subcommands appear as {a,b,c} in the usage paragraph
