@@ -318,3 +318,45 @@ def test_the_human_planner_holds_no_segmenter_and_no_llm_even_when_the_run_has_t
     finally:
         agent.planner.hub.stop()
         w.close()
+
+
+def test_two_people_fly_at_once_on_separate_tasks(tmp_path):
+    run_dir = tmp_path / "two"
+    with flying(run_dir, "+dataset.limit=2", "runner.concurrency=2") as (hub, a, result, thread):
+        b = httpx.Client(base_url=str(a.base_url), timeout=60)
+        sa, sb = wait_state(a, "flying"), wait_state(b, "flying")
+        assert sa["task"] != sb["task"] and {sa["task"], sb["task"]} == {"1", "2"}
+        moves = {sa["task"]: ["Go Up", "Stop"], sb["task"]: ["Turn Left", "Turn Left", "Stop"]}
+        for client, s in ((a, sa), (b, sb)):  # interleaved: each page acts only on its own episode
+            r = client.post("/api/fly/act", json={"episode": s["episode"], "step": 0, "action": moves[s["task"]][0]})
+            assert r.json()["task"] == s["task"] and r.json()["step"] == 1
+        other = b.post("/api/fly/act", json={"episode": sa["episode"], "step": 1, "action": "Stop"})
+        assert other.status_code == 409  # b cannot act on a's episode
+        for client, s in ((a, sa), (b, sb)):
+            for k, action in enumerate(moves[s["task"]][1:], start=1):
+                client.post("/api/fly/act", json={"episode": s["episode"], "step": k, "action": action})
+            wait_state(client, "over")
+        thread.join(60)
+        b.close()
+    recs = {json.loads(x)["task_id"]: json.loads(x) for x in (run_dir / "results.jsonl").read_text().splitlines()}
+    assert {t: [s["action"] for s in r["trace"]] for t, r in recs.items()} == moves
+
+
+def test_a_sweep_lists_its_members_as_links(tmp_path):
+    from avos_core import sweep
+
+    root = tmp_path / "outputs"
+    for i, agent in enumerate(("re", "fbe")):
+        d = root / "multirun" / "s" / f"{i}_agent={agent}"
+        (d / ".hydra").mkdir(parents=True)
+        (d / ".hydra" / "overrides.yaml").write_text(f"- agent={agent}\n")
+        rec = {"task_id": "1", "difficulty": "easy", "agent": agent, "success": i == 1, "steps": 3, "trace": []}
+        (d / "results.jsonl").write_text(json.dumps(rec) + "\n")
+        runner.write_metrics(d, [rec], agent)
+    sweep.summarize(root / "multirun" / "s")
+    c = TestClient(create_app(None, [root]))
+    assert [s["path"] for s in c.get("/api/runs").json()["sweeps"]] == ["multirun/s"]
+    w = c.get("/api/sweep", params={"path": "multirun/s"}).json()
+    assert [(r["label"], r["path"], r["total"]["SR"]) for r in w["runs"]] == [
+        ("agent=re", "multirun/s/0_agent=re", 0.0), ("agent=fbe", "multirun/s/1_agent=fbe", 100.0)]
+    assert "summary.md" in w["tables"]

@@ -26,6 +26,7 @@ from avos_core.types import Action, Decision, Observation, TaskView
 from avos_nav.motion import predict
 
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+OPEN_PAGE_S = 5.0  # a page that has not polled for this long is closed
 # one browser key per CityAVOS action (the page shows them on its buttons)
 KEYS = {"w": Action.GO_FORWARD, "a": Action.GO_LEFT, "d": Action.GO_RIGHT, "q": Action.TURN_LEFT,
         "e": Action.TURN_RIGHT, "r": Action.GO_UP, "f": Action.GO_DOWN, "x": Action.STOP}
@@ -257,18 +258,21 @@ class Hub:
             self.finished = True
             self.cond.notify_all()
         if self._untold() and self.linger_s > 0:
-            print(f"avos web: all tasks done; serving the last outcome at {self.url} for up to {self.linger_s:.0f} s "
+            print(f"avos web: the run has ended; telling the open pages at {self.url} for up to {self.linger_s:.0f} s "
                   "(Ctrl-C to quit)", file=sys.stderr)
             deadline = time.monotonic() + self.linger_s
-            with self.cond:
-                while time.monotonic() < deadline and self._untold():
-                    self.cond.wait(0.5)
+            try:
+                with self.cond:
+                    while time.monotonic() < deadline and self._untold():
+                        self.cond.wait(0.5)
+            except KeyboardInterrupt:
+                pass
         self.stop()
 
     def _untold(self) -> bool:
-        """Pages seen lately that have not shown "done" yet (a closed tab stops counting)."""
+        """Open pages (they poll every second) that have not shown "done" yet."""
         now = time.monotonic()
-        return any(not s.told_done and now - s.seen < max(self.claim_timeout_s, 5.0) for s in self.sessions.values())
+        return any(not s.told_done and now - s.seen < OPEN_PAGE_S for s in self.sessions.values())
 
     @property
     def url(self) -> str:

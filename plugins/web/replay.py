@@ -107,10 +107,8 @@ class Replay:
                 if RESULTS in files:
                     m = _read_json(here / "metrics.json") or {}
                     total = (m.get("groups") or {}).get("total") or {}
-                    sweep = here.parent if (here.parent / "multirun.yaml").is_file() or (here.parent / "summary.json").is_file() else None
                     runs.append({"root": i, "path": rel, "agent": m.get("agent") or _agent_of(here),
-                                 "n": m.get("n_episodes"), "SR": total.get("SR"), "SR_ci": total.get("SR_ci"),
-                                 "sweep": str(sweep.relative_to(base)) if sweep is not None else None})
+                                 "n": m.get("n_episodes"), "SR": total.get("SR"), "SR_ci": total.get("SR_ci")})
         runs.sort(key=lambda r: r["path"], reverse=True)
         sweeps.sort(key=lambda r: r["path"], reverse=True)
         return {"roots": [str(r) for r in self.roots], "runs": runs, "sweeps": sweeps}
@@ -131,12 +129,8 @@ class Replay:
         summary = _read_json(d / "summary.json") or {}
         members = []
         for r in summary.get("runs", []):
-            member = Path(r.get("dir", ""))
-            member = member if member.is_absolute() else Path.cwd() / member
-            try:
-                rel = str(member.resolve().relative_to(self.roots[root]))
-            except ValueError:
-                rel = None  # outside this root: listed, not opened
+            member = d / Path(r.get("dir", "")).name  # members are the sweep dir's children (avos_core.sweep.collect)
+            rel = str(member.relative_to(self.roots[root])) if (member / RESULTS).is_file() else None
             total = ((r.get("metrics") or {}).get("groups") or {}).get("total") or {}
             members.append({"label": r.get("label"), "path": rel, "error": r.get("error"), "total": total})
         tables = {name: (d / name).read_text() for name in ("summary.md", "main_table.md") if (d / name).is_file()}

@@ -66,7 +66,8 @@ function render() {
   } else if (S.state === "judging") {
     notice("The episode is over; the evaluator is judging it...");
   } else if (S.state === "done") {
-    notice(`<div class="big" id="done">All tasks of this run are done.</div><p>See <a href="/replay">the replay</a>; results are in results.jsonl.</p>`);
+    notice(`<div class="big" id="done">This run has ended.</div><p>Every task is done, or avos was stopped (run it again with the
+      same hydra.run.dir to go on). Results are in results.jsonl; see <a href="/replay">the replay</a>.</p>`);
   } else {
     notice(`Waiting for the next task (people flying now: ${S.others_flying})...`);
   }
