@@ -172,9 +172,11 @@ class RayBackend(runner.Backend):
         return ray.remote(**res)(_EpisodeWorker).remote(self.worker_args(), os.getcwd())
 
     def run(self, todo: list[Task], on_result: Callable[[dict[str, Any]], None], stop: threading.Event) -> None:
+        t0 = time.perf_counter()
         ray = connect(self.opts, self.rc.workers)
         from ray.exceptions import RayActorError, RayTaskError
 
+        t_connect = time.perf_counter() - t0
         queue = collections.deque(self.batches(todo))
         actors = [self._spawn(ray) for _ in range(min(self.rc.workers, len(queue)))]
         pids = [a.pid.remote() for a in actors]
@@ -183,6 +185,9 @@ class RayBackend(runner.Backend):
                 ray.get(pids)
             except RayActorError as exc:
                 raise AvosError(f"a Ray worker could not start: {_last_line(exc)}") from None
+            where = self.opts.address or "a Ray on this machine"
+            self._say(f"ray: {len(actors)} worker(s) on {where} ready in {time.perf_counter() - t0:.1f} s "
+                      f"(Ray {t_connect:.1f} s, workers {time.perf_counter() - t0 - t_connect:.1f} s)")
             tries: collections.Counter = collections.Counter()
             running: dict[Any, tuple[int, list[Task]]] = {}
 
