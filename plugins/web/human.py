@@ -27,9 +27,6 @@ from avos_nav.motion import predict
 
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 OPEN_PAGE_S = 5.0  # a page that has not polled for this long is closed
-# one browser key per CityAVOS action (the page shows them on its buttons)
-KEYS = {"w": Action.GO_FORWARD, "a": Action.GO_LEFT, "d": Action.GO_RIGHT, "q": Action.TURN_LEFT,
-        "e": Action.TURN_RIGHT, "r": Action.GO_UP, "f": Action.GO_DOWN, "x": Action.STOP}
 
 
 @dataclass
@@ -87,8 +84,7 @@ class RequestError(Exception):
 class Slot:
     """One runner slot's current episode as the page may see it (never ground truth)."""
 
-    def __init__(self, index: int):
-        self.index = index
+    def __init__(self) -> None:
         self.episode = 0  # increases with every episode, so a page's request names the one it means
         self.state = "idle"  # idle -> flying -> over -> flying ...
         self.task_id = ""
@@ -108,6 +104,7 @@ class Session:
         self.slot: Optional[Slot] = None
         self.episode = 0
         self.last_task: Optional[str] = None  # flown, outcome not yet acknowledged
+        self.outcome: Optional[dict[str, Any]] = None  # of last_task, once the runner wrote it
         self.seen = time.monotonic()
         self.told_done = False
 
@@ -128,7 +125,7 @@ class Hub:
     # ---- the planner's side (runner threads) ----
     def new_slot(self) -> Slot:
         with self.cond:
-            slot = Slot(len(self.slots))
+            slot = Slot()
             self.slots.append(slot)
             return slot
 
@@ -197,10 +194,12 @@ class Hub:
     def state(self, sess: Session) -> dict[str, Any]:
         with self.cond:
             if sess.last_task is not None:
-                rec = self._record(sess.last_task)
-                if rec is None:
-                    return {"state": "judging", "task": sess.last_task}
-                return {"state": "over", "task": sess.last_task, "outcome": _outcome(rec)}
+                if sess.outcome is None:
+                    rec = self._record(sess.last_task)
+                    if rec is None:
+                        return {"state": "judging", "task": sess.last_task}
+                    sess.outcome = _outcome(rec)
+                return {"state": "over", "task": sess.last_task, "outcome": sess.outcome}
             if sess.slot is None:
                 self._claim(sess)
             slot = sess.slot
@@ -234,8 +233,8 @@ class Hub:
 
     def next_task(self, sess: Session) -> dict[str, Any]:
         with self.cond:
-            if sess.last_task is not None and self._record(sess.last_task) is not None:
-                sess.last_task = None
+            if sess.outcome is not None:  # acknowledged only once shown
+                sess.last_task, sess.outcome = None, None
         return self.state(sess)
 
     def frame(self, sess: Session, episode: int, kind: str) -> bytes:
