@@ -22,7 +22,8 @@ class OfflineKit(Protocol):
     - ``relatedness(cls, text, category)``: commonsense relatedness of a class to the target, in [0, 1]
     - ``appearance(target_image, image, box=None, mask=None, text="")``: OpenCV colour + local-feature
       similarity of the target image to an image (region), with the colours `text` names, in [0, 1]
-    - ``identify(target_image, view, text, category, candidates)``: (identified, confidence, index)
+    - ``identify(target_image, view, text, category, candidates, closer=True)``: (identified, confidence, index);
+      ``closer=False`` says no move brings the agent nearer, so the confirmation range may stretch to the success radius
     - ``sighting(target_image, view, text, category, candidates)``: index of the candidate that
       looks like the target at any distance, -1 when none
     - ``target_like(label, text, category)``: whether a detected label is the target's class or a look-alike
@@ -43,7 +44,7 @@ class OfflineKit(Protocol):
                    text: str = "") -> float: ...
 
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
-                 candidates: Sequence[Candidate]) -> tuple[bool, float, int]: ...
+                 candidates: Sequence[Candidate], closer: bool = True) -> tuple[bool, float, int]: ...
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Candidate]) -> int: ...

@@ -2,5 +2,5 @@
 name: offline
 seed: ${seed}
 identify_threshold: 0.6
-confirm_distance: 20.0
+confirm_distance: 17.0
 default_action: forward

@@ -25,6 +25,7 @@ from plugins.offline_llm import commonsense as CS
 from plugins.offline_llm import matching, text
 from plugins.offline_llm.decisions import Decisions
 from plugins.offline_llm.matching import ImageMatcher
+from plugins.offline_llm.ocr import TextReader
 from plugins.offline_llm.text import TextRules
 
 DEFAULT_ACTIONS = ("forward", "random")
@@ -36,8 +37,10 @@ class OfflineConfig:
 
     seed: int = 0  # seeds every random choice (with the task id and step the query carries)
     identify_threshold: float = 0.6  # confidence needed to call the target identified
+    sight_threshold: float = 0.5  # score at which a candidate at any range is worth flying to (a false sighting costs steps, not the episode)
     min_region_fraction: float = 0.0003  # a candidate smaller than this share of the view is trusted less
-    confirm_distance: float = 20.0  # metres to the candidate's middle (range + half its width); farther ones are never confirmed
+    confirm_slack: float = 3.0  # metres the confirmation range stretches when no move brings the UAV nearer (at most the 20 m success radius)
+    confirm_distance: float = 17.0  # metres to the object's centre (`Decisions.centre_range`); farther ones are never confirmed (3 m inside the 20 m success radius: the range is estimated)
     target_crop: float = 0.6  # central share of the target image taken as the target's appearance
     local_weight: float = 0.1  # weight of the ORB match rate vs colour (measured: adds nothing on citysim)
     text_colour_weight: float = 0.3  # weight of "has the colours the text names" when the text names colours
@@ -49,6 +52,14 @@ class OfflineConfig:
     look_alike_attraction: float = 0.6  # attraction of a class that looks like the target's from afar
     context_attraction: float = 0.55  # scale of the table's near-by weights (max 0.8 -> 0.44, below the exploitation threshold)
     unrelated_attraction: float = 0.05  # attraction of a class the table does not relate to the target
+    ocr: bool = True  # read the lettering on candidates of the target's class (PP-OCR); false: colours and shape only
+    ocr_range: float = 50.0  # metres within which a candidate's lettering is read
+    ocr_min_height: int = 10  # pixels a candidate's box must be tall for its lettering to be read
+    ocr_min_score: float = 0.15  # appearance score a candidate needs before it is worth reading
+    ocr_per_view: int = 2  # candidates read per view at most, best-scored first (a reading costs ~0.1 s)
+    name_match: float = 0.75  # fuzzy match of a reading with the target's name that counts as the name
+    name_score: float = 0.9  # score of a candidate showing the target's name
+    name_mismatch: float = 0.1  # factor on a candidate showing other lettering than the target's name
 
     def validate(self) -> None:
         if not 0.0 < self.target_crop <= 1.0:
@@ -71,7 +82,8 @@ class OfflineLLM(LLM):
         self.vocabulary = CS.CLASSES
         self.text = TextRules(cfg)
         self.images = ImageMatcher(cfg)
-        self.decisions = Decisions(cfg, self.images)
+        self.reader = TextReader()
+        self.decisions = Decisions(cfg, self.images, self.reader)
         # concurrent episode slots share this object: its caches and the ORB detector are not
         # thread-safe, and offline answers are CPU-bound, so serialising them costs nothing
         self._lock = threading.RLock()
@@ -86,7 +98,11 @@ class OfflineLLM(LLM):
         counters["llm_calls"] += 1
         counters[f"llm_calls_{kind}"] += 1
         with self._lock:
-            return answer(self)
+            self.reader.counters = counters  # OCR calls count in the asking episode
+            try:
+                return answer(self)
+            finally:
+                self.reader.counters = None
 
     # -- kit: text (plugins.offline_llm.text) ----------------------------------------------
     classes_in = staticmethod(text.classes_in)
@@ -119,8 +135,8 @@ class OfflineLLM(LLM):
         return self.decisions.floors_agreement(text, candidate)
 
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
-                 candidates: Sequence[Any]) -> tuple[bool, float, int]:
-        return self.decisions.identify(target_image, view, text, category, candidates)
+                 candidates: Sequence[Any], closer: bool = True) -> tuple[bool, float, int]:
+        return self.decisions.identify(target_image, view, text, category, candidates, closer)
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any]) -> int:

@@ -73,6 +73,10 @@ NEAR = {
 }
 
 # classes that look alike from afar (the target's look-alikes are attractive too: they may be it)
+# objects that are a face on a wall or a stand: their centre is where the view's range ends, not
+# half their width behind it, as for a building or a vehicle
+FLAT = ("shop", "signboard", "sign", "billboard", "poster")
+
 LOOK_ALIKE = (
     ("car", "police car", "jeep", "truck"),
     ("sign", "signboard", "billboard", "poster"),

@@ -14,16 +14,19 @@ import numpy as np
 from avos_core.types import Action
 from plugins.offline_llm import commonsense as CS
 from plugins.offline_llm.matching import ImageMatcher
-from plugins.offline_llm.text import canonical, floors_named, look_alikes, target_class
+from plugins.offline_llm.ocr import TextReader, name_match, squash
+from plugins.offline_llm.text import canonical, floors_named, look_alikes, own_name, target_class
 
 
 class Decisions:
     """Identification, sighting and default-action rules; remembers the last scored view."""
 
-    def __init__(self, cfg, matcher: ImageMatcher):
+    def __init__(self, cfg, matcher: ImageMatcher, reader: TextReader):
         self.cfg = cfg
         self.matcher = matcher
+        self.reader = reader
         self._last_scored: Optional[tuple] = None
+        self._named: set[int] = set()  # candidates of the last scored view whose lettering read as the target's name
 
     def target_like(self, label: str, text: str, category: Optional[str]) -> bool:
         target = target_class(text, category)
@@ -43,6 +46,14 @@ class Decisions:
         want = floors * self.cfg.storey_height
         return float(max(0.0, 1.0 - abs(h - want) / (self.cfg.storey_tolerance * want)))
 
+    @staticmethod
+    def centre_range(c: Any) -> Optional[float]:
+        """Metres to the object's centre: the measured range for a flat object (a sign, a shop
+        front), else `reach` (the range plus half the region's width)."""
+        if canonical(c.label) in CS.FLAT:
+            return c.distance
+        return getattr(c, "reach", c.distance)
+
     def scored(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                candidates: Sequence[Any]) -> list[tuple[int, float]]:
         """(index, appearance x size) of every target-like candidate; the last call is remembered
@@ -52,6 +63,7 @@ class Decisions:
         if last is not None and len(last[0]) == len(key) and all(a is b for a, b in zip(last[0], key)):
             return last[1]
         out = []
+        self._named = set()
         if target_image is not None:
             area_view = float(view.shape[0] * view.shape[1])
             for i, c in enumerate(candidates):
@@ -62,28 +74,63 @@ class Decisions:
                 size = min(1.0, area / (self.cfg.min_region_fraction * area_view))
                 out.append((i, self.matcher.appearance(target_image, view, c.box, c.mask, text) * size
                             * self.floors_agreement(text, c)))
+        if self.cfg.ocr:
+            out = self.read_names(view, text, candidates, out)
         self._last_scored = (key, out)
         return out
 
+    def read_names(self, view: np.ndarray, text: str, candidates: Sequence[Any],
+                   scored: list[tuple[int, float]]) -> list[tuple[int, float]]:
+        """Scores corrected by the lettering read on the most promising legible candidates: the
+        target's own name is strong evidence (`name_score`), other lettering on a same-class
+        object strong counter-evidence (x `name_mismatch`); unread or illegible ones keep their score."""
+        name = own_name(text)
+        if not name:
+            return scored
+        cfg = self.cfg
+        legible = []
+        for i, score in scored:
+            c = candidates[i]
+            d = self.centre_range(c)
+            if score >= cfg.ocr_min_score and d is not None and d <= cfg.ocr_range \
+                    and c.box[3] - c.box[1] >= cfg.ocr_min_height:
+                legible.append((score, -i, i))
+        out = dict(scored)
+        for _, _, i in sorted(legible, reverse=True)[: cfg.ocr_per_view]:
+            lines = [t for t, _ in self.reader.read(view, candidates[i].box)]
+            best = max((name_match(t, name) for t in lines), default=0.0)
+            if best >= cfg.name_match:
+                out[i] = max(out[i], cfg.name_score)
+                self._named.add(i)
+            elif best < 0.5 and any(len(squash(t)) >= 3 for t in lines):
+                out[i] *= cfg.name_mismatch
+        return [(i, out[i]) for i, _ in scored]
+
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
-                 candidates: Sequence[Any]) -> tuple[bool, float, int]:
+                 candidates: Sequence[Any], closer: bool = True) -> tuple[bool, float, int]:
         """Best candidate by appearance x size x distance trust; identified when over the threshold and
-        no farther than `confirm_distance` (a look-alike is never confirmed from afar)."""
+        no farther than `confirm_distance` (a look-alike is never confirmed from afar), and, for a
+        target the text names, only when its name was read on it (with `ocr`)."""
         best, best_i, best_ok = 0.0, -1, False
+        # an estimated range errs, so confirm inside the success radius; stretch it only when
+        # the UAV cannot get nearer (a facade with obstacles in front of it)
+        reach = self.cfg.confirm_distance + (0.0 if closer else self.cfg.confirm_slack)
         for i, score in self.scored(target_image, view, text, category, candidates):
-            d = getattr(candidates[i], "reach", candidates[i].distance)
+            d = self.centre_range(candidates[i])
             # no range: the region lies beyond the depth sensor's reach, far too far to confirm
-            trust = 0.0 if d is None else min(1.0, self.cfg.confirm_distance / max(d, 1e-6))
+            trust = 0.0 if d is None else min(1.0, reach / max(d, 1e-6))
             if score * trust > best:
-                best, best_i, best_ok = score * trust, i, d is not None and d <= self.cfg.confirm_distance
+                best, best_i, best_ok = score * trust, i, d is not None and d <= reach
+        if best_ok and self.cfg.ocr and own_name(text) and best_i not in self._named:
+            best_ok = False  # a model would not call "Jade Mart" found before reading the sign
         return best_ok and best >= self.cfg.identify_threshold, float(best), best_i
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any]) -> int:
-        """Index of the candidate that looks like the target at any distance (score over the
-        threshold), -1 when none: what a model would fly closer to before confirming."""
+        """Index of the candidate that looks like the target at any distance (score over
+        `sight_threshold`), -1 when none: what a model would fly closer to before confirming."""
         scored = [(score, i) for i, score in self.scored(target_image, view, text, category, candidates)
-                  if score >= self.cfg.identify_threshold]
+                  if score >= self.cfg.sight_threshold]
         return max(scored)[1] if scored else -1
 
     def rng(self, *keys: Any) -> np.random.Generator:

@@ -104,3 +104,37 @@ class TextRules:
                if c in vocab and self.relatedness(c, text, category) > self.cfg.unrelated_attraction]
         out = list(dict.fromkeys(out))
         return out[: max(3, min(max_classes, len(out)))]
+
+
+# Names are Title Case ("Oasis Tea House") or upper case ("RAINBOW BANK"); a lower-case word ends them.
+_NAME = r"((?:[A-Z0-9][\w'&.-]*)(?:\s+[A-Z0-9][\w'&.-]*)*)"
+_OWN_NAME = [re.compile(p) for p in (
+    r"\bnamed " + _NAME,  # a shop
+    r"\bwith the words? " + _NAME,  # a sign or signboard
+    r"^The " + _NAME + r",",  # a named building
+    r"\badvertising " + _NAME,  # a billboard
+)]
+_TOPIC = re.compile(r"\bposter about ([a-z][a-z ]*?)(?= posted| on | next| beside| near|$)")
+_CONTEXT_NAME = re.compile(r"\b(?:next to|beside|near|on|behind|across from) (?:[a-z][\w-]* )*"
+                           r"((?:[A-Z][\w'&.-]*)(?:\s+[A-Z0-9][\w'&.-]*)*)")
+
+
+def own_name(text: str) -> Optional[str]:
+    """The name the target itself shows ("... named Jade Mart", "... with the words CITY BANK",
+    "The Lotus Post Office, ...", "A poster about summer sale"), or None for an unnamed target."""
+    m = _RELATION_RE.search(text)
+    subject = text[: m.start()] if m and not text.startswith("The ") else text
+    for p in _OWN_NAME:
+        found = p.search(subject)
+        if found:
+            return found.group(1)
+    found = _TOPIC.search(subject)
+    return found.group(1) if found else None
+
+
+def context_names(text: str) -> list[str]:
+    """Names of the target's neighbours the text gives ("next to Metro Pharmacy", "on the Royal
+    Mansion", "next to the Smart Tv billboard"): landmarks to look for."""
+    own = own_name(text)
+    out = [m.group(1) for m in _CONTEXT_NAME.finditer(text) if m.group(1) != own]
+    return [n for n in dict.fromkeys(out) if len(n.replace(" ", "")) >= 3]

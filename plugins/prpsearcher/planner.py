@@ -26,7 +26,8 @@ from plugins.prpsearcher.common import TIMINGS, timed
 class PlannerConfig:
     """Options of the PRPSearcher planner."""
 
-    theta: float = 0.1  # IPT threshold on Reward(a*) / initial total uncertainty
+    theta: float = 0.1  # IPT threshold on Reward(a*) / the normaliser (`ipt_normaliser`)
+    ipt_normaliser: str = one_of("view", ("view", "total"))  # view: the most the cells within view range could give (3 faces each); total: the whole map's initial uncertainty (paper)
     use_exploration: bool = True  # False: never give exploration advice (w/o exploration ablation)
     use_exploitation: bool = True  # False: never give exploitation advice (w/o exploitation ablation)
     exploit_threshold: float = 0.5  # exploitation advice only when max(C) exceeds this
@@ -46,6 +47,9 @@ class PlannerConfig:
     goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped (also after 2 back-and-forth advices)
     revisit_window: int = 16  # exploitation never advises a move back to a pose of this many last steps (0: off)
     dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
+    pursue: bool = True  # keep flying toward a candidate the answer approached until it is confirmed or ruled out
+    pursuit_patience: int = 12  # steps a sighted candidate is pursued without being seen again
+    rule_out_radius: float = 12.0  # metres: reached without being confirmed, a sighted place is ruled out this far around
 
     def validate(self) -> None:
         if self.theta < 0:
@@ -139,7 +143,10 @@ class PRPPlanner(Planner):
         "goal_steps": "steps the current goal has been kept",
         "goal_flips": "times the goal changed",
         "advice_log": "per step: the advice given and the answer's source",
-        "last_reward_fraction": "Reward(a*) / initial total uncertainty of the last IPT check",
+        "last_reward_fraction": "Reward(a*) / the IPT normaliser at the last check",
+        "sighted": "world position of the candidate being pursued, or None",
+        "sighted_steps": "steps since the pursued candidate was last approached",
+        "ruled_out": "world positions of sighted candidates reached and not confirmed",
         **TIMINGS,
     }
 
@@ -158,6 +165,7 @@ class PRPPlanner(Planner):
         memory.last = None
         memory.goal, memory.goal_steps, memory.goal_flips = None, 0, 0
         memory.advice_log = []
+        memory.sighted, memory.sighted_steps, memory.ruled_out = None, 0, []
         memory.counters["N_theta"] += 0
 
     # -- uncertainty ------------------------------------------------------------------------
@@ -244,6 +252,7 @@ class PRPPlanner(Planner):
         k = self.cfg.reward_stride
         # k > 1: every k-th column of cells in x and y (all heights): the argmax needs a sample, not the sum
         flat, centres = U.grid.cells_within_centers(obs.pose.position, reach, max(1, k))
+        n_reach = len(flat)
         g = U.values.take(flat, axis=0)  # max over the six faces column by column: the same maximum, ~10x faster
         keep = np.maximum(np.maximum(np.maximum(g[:, 0], g[:, 1]), np.maximum(g[:, 2], g[:, 3])),
                           np.maximum(g[:, 4], g[:, 5])) > 1e-3
@@ -259,7 +268,13 @@ class PRPPlanner(Planner):
             r = self._reward(predict(obs.pose, a, s), obs, memory, flat, centres, occ, intr, near_cache)
             if r > best_r:
                 best, best_r = a, r
-        frac = best_r * k * k / U.initial_total if k > 1 else best_r / U.initial_total
+        if self.cfg.ipt_normaliser == "view":
+            # a camera sees at most three faces of a cell (one per axis): 3 per cell in reach is
+            # the most one view could clear, whatever the size of the scene's map
+            denom = 3.0 * n_reach * k * k
+        else:
+            denom = U.initial_total
+        frac = best_r * k * k / denom if denom > 0 else 0.0
         memory.last_reward_fraction = frac
         if best is None or frac <= self.cfg.theta:
             return None
@@ -323,6 +338,39 @@ class PRPPlanner(Planner):
             return self._exploitation(obs, memory, feasible)
         return Advice(advice, float(top))
 
+    # -- pursuit of a sighted candidate ---------------------------------------------------------
+    @staticmethod
+    def _world(obs: Observation, offset) -> np.ndarray:
+        """A candidate's (ahead, left, up) offset in the world frame."""
+        a, l, u = offset
+        h = obs.pose.heading()
+        p = obs.pose.position
+        return np.array([p[0] + a * h[0] - l * h[1], p[1] + a * h[1] + l * h[0], p[2] + u])
+
+    def _not_ruled_out(self, obs: Observation, memory: Memory, candidates: list) -> list:
+        """Candidates away from every place already reached and rejected."""
+        if not memory.ruled_out:
+            return candidates
+        bad = np.asarray(memory.ruled_out)
+        r = self.cfg.rule_out_radius
+        return [c for c in candidates if c.offset is None
+                or np.min(np.linalg.norm(bad - self._world(obs, c.offset), axis=1)) > r]
+
+    def _pursuit(self, obs: Observation, memory: Memory, feasible: list[Action]) -> Optional[Advice]:
+        """The move toward the place sighted earlier; the place is ruled out once the UAV is near
+        it (nothing there was confirmed) or after `pursuit_patience` steps."""
+        goal = memory.sighted
+        if goal is None:
+            return None
+        memory.sighted_steps += 1
+        near = float(np.linalg.norm(goal - obs.pose.position)) <= self.cfg.rule_out_radius
+        if near or memory.sighted_steps > self.cfg.pursuit_patience:
+            memory.ruled_out.append(goal)
+            memory.sighted = None
+            memory.counters["pursuits_ruled_out"] += 1
+            return None
+        return Advice(action_toward(obs.pose, goal, self.task.scene, feasible), 1.0)
+
     # -- the step -------------------------------------------------------------------------------
     def plan(self, obs: Observation, memory: Memory) -> Decision:
         with timed(memory, "uncertainty_observe"):
@@ -339,10 +387,18 @@ class PRPPlanner(Planner):
             memory.counters["N_theta"] += 1
         if exploit is not None:
             memory.counters["exploitation_advice"] += 1
+        candidates = list(getattr(memory, "candidates", []))
+        pursuit = None
+        if self.cfg.pursue:
+            candidates = self._not_ruled_out(obs, memory, candidates)
+            pursuit = self._pursuit(obs, memory, feasible)
         q = PlanningQuery(self.task.target_text, obs.rgb, tuple(feasible), memory.target_image, self.task.category,
-                          exploit, explore, list(getattr(memory, "candidates", [])), self.cfg.fallback,
-                          self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z)
+                          exploit, explore, candidates, self.cfg.fallback,
+                          self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z, pursuit)
         answer = self.llm.ask(q, memory.counters)
+        if self.cfg.pursue and answer.source == "approach" and 0 <= answer.candidate < len(candidates) \
+                and candidates[answer.candidate].offset is not None:
+            memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].offset), 0
         memory.counters[f"chose_{answer.source}"] += 1
         memory.last = (obs.pose, answer.action)
         memory.advice_log.append((exploit, explore, answer))

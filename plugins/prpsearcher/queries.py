@@ -27,7 +27,8 @@ class PlanAnswer:
 
     action: Action
     identified: bool = False
-    source: str = "model"  # model, exploitation, exploration, default, identified, fallback
+    source: str = "model"  # model, exploitation, exploration, default, identified, fallback, approach, pursuit
+    candidate: int = -1  # the candidate the answer flies toward ("approach"), -1 when none
 
 
 @dataclass
@@ -106,6 +107,7 @@ class PlanningQuery(Query):
     step: int = 0
     step_x: float = 10.0  # the scene's horizontal move, metres (offline: to plan an approach)
     step_z: float = 5.0  # the scene's vertical move, metres
+    pursuit: Optional[Advice] = None  # the move toward a candidate sighted at an earlier step, while it is pursued
 
     @property
     def actions(self) -> tuple[Action, ...]:
@@ -117,6 +119,9 @@ class PlanningQuery(Query):
                    "Exploitation advice: none yet (no object related to the target has been seen).")
         explore = (f"Inspiration: there are places you have not checked yet; {self.exploration.action.value} explores "
                    f"the most unknown space." if self.exploration else "")
+        if self.pursuit:
+            explore += (f" You were flying toward a region that looked like the target; {self.pursuit.action.value} "
+                        f"continues toward it.")
         cands = "; ".join(c.describe() for c in self.candidates) or "none"
         return {"target_text": self.target_text, "category": self.category or "unknown",
                 "exploitation_advice": exploit, "exploration_advice": explore,
@@ -169,16 +174,22 @@ class PlanningQuery(Query):
 
     def answer_offline(self, kit: OfflineKit) -> PlanAnswer:
         """The appendix's rule: identified -> Stop; a candidate that looks like the target but is too
-        far to confirm -> the move toward it (what a model does with the view); else the exploitation
-        advice with probability equal to its attraction, else the exploration advice when given,
-        else the default."""
+        far to confirm -> the move toward it (what a model does with the view); else the pursuit of
+        one sighted earlier; else the exploitation advice with probability equal to its
+        attraction, else the exploration advice when given, else the default."""
         ok, _, _ = kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates)
         if ok:
             return PlanAnswer(Action.STOP, True, "identified")
         seen = kit.sighting(self.target_image, self.view, self.target_text, self.category, self.candidates)
         if seen >= 0 and self.candidates[seen].offset is not None and self.feasible:
             move = action_toward_offset(self.candidates[seen].offset, list(self.feasible), self.step_x, self.step_z)
-            return PlanAnswer(move, False, "approach")
+            if move in (Action.TURN_LEFT, Action.TURN_RIGHT) and abs(self.candidates[seen].offset[1]) < self.candidates[seen].offset[0]:
+                # in front, and no move gets nearer: turning away would lose it, so judge it from here
+                if kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates, closer=False)[0]:
+                    return PlanAnswer(Action.STOP, True, "identified")
+            return PlanAnswer(move, False, "approach", seen)
+        if self.pursuit is not None:
+            return PlanAnswer(self.pursuit.action, False, "pursuit")
         rng = kit.rng(self.kind, self.task_id, self.step)
         if self.exploitation is not None and rng.random() < self.exploitation.probability:
             return PlanAnswer(self.exploitation.action, False, "exploitation")
