@@ -122,7 +122,7 @@ def run_episode(task: Task, sim: Simulator, agent: Agent, rc: RunnerConfig,
                 trace.append(StepRecord(
                     t=steps, action=decision.action.value, pose=[p.x, p.y, p.z, p.yaw, p.pitch], moved=moved,
                     refused=refused, identified=decision.target_identified, distance=distance, target_in_view=visible,
-                    counters={k: float(v) for k, v in memory.counters.items()},
+                    counters={k: float(v) for k, v in memory.counters.items()}, info=dict(decision.info),
                 ).__dict__)
             if stopped:
                 break

@@ -292,6 +292,7 @@ class StepRecord:
     distance: float
     counters: dict[str, float]
     target_in_view: bool = False
+    info: dict[str, Any] = field(default_factory=dict)  # the planner's Decision.info (PRPSearcher: its advice)
 
 
 @dataclass

@@ -360,3 +360,26 @@ def test_a_sweep_lists_its_members_as_links(tmp_path):
     assert [(r["label"], r["path"], r["total"]["SR"]) for r in w["runs"]] == [
         ("agent=re", "multirun/s/0_agent=re", 0.0), ("agent=fbe", "multirun/s/1_agent=fbe", 100.0)]
     assert "summary.md" in w["tables"]
+
+
+def test_a_planners_decision_info_reaches_the_trace(boxes_tasks):
+    """What a planner says about a decision (PRPSearcher: its advice) is kept per step for the replay."""
+    import avos_testkit
+
+    from avos_core.builtins import NoPerceiver, NoReasoner
+    from avos_core.config import RunnerConfig
+    from avos_core.interfaces import Agent, NoConfig, Planner
+    from avos_core.runner import run_episode
+    from avos_core.tasks import load_task_file
+    from avos_core.types import Action, Decision
+
+    class Advised(Planner):
+        name = "advised"
+
+        def plan(self, obs, memory):
+            return Decision(Action.TURN_LEFT, info={"source": "explore", "explore": "Turn Left", "step": memory.step})
+
+    agent = Agent("advised", NoPerceiver(NoConfig()), NoReasoner(NoConfig()), Advised(NoConfig()))
+    res = run_episode(load_task_file(boxes_tasks).tasks[0], avos_testkit.BoxesSim(avos_testkit.BoxesConfig()), agent,
+                      RunnerConfig(step_limit=3))
+    assert [t["info"] for t in res.trace] == [{"source": "explore", "explore": "Turn Left", "step": k} for k in range(3)]

@@ -95,10 +95,12 @@ function panel(el, E, label) {
     if (E.render.ok) img.src = "/api/frame?" + q({root: E.root, path: E.path, task: E.record.task_id, t: Math.min(k, tr.length)});
     img.dataset.step = k;
     const s = tr[k - 1];
-    const extra = s ? Object.entries(s).filter(([n]) => !["t", "action", "pose", "moved", "refused", "identified", "distance", "target_in_view", "counters"].includes(n)) : [];
+    const extra = s ? Object.entries(s).filter(([n]) => !["t", "action", "pose", "moved", "refused", "identified", "distance", "target_in_view", "counters", "info"].includes(n)) : [];
+    const said = s && s.info ? Object.entries(s.info).map(([n, v]) => `${esc(n)} ${esc(typeof v === "string" ? v : JSON.stringify(v))}`) : [];
     info.innerHTML = !s ? `step 0: the start` :
       `step ${s.t}: <b>${esc(s.action)}</b>${s.refused ? ` (refused: ${esc(s.refused)})` : ""}${s.identified ? " (target identified)" : ""};
        distance ${num(s.distance)} m${s.target_in_view ? ", target in view" : ""}; pose ${s.pose.map((v) => num(v)).join(", ")}` +
+      (said.length ? `<br>the planner: ${said.join("; ")}` : "") +
       extra.map(([n, v]) => `<br>${esc(n)}: ${esc(typeof v === "string" ? v : JSON.stringify(v))}`).join("");
     drawTraj(el.querySelector(".traj"), t, poses, Math.min(k, poses.length - 1), nearest);
     drawDist(el.querySelector(".dist"), dists, k);
