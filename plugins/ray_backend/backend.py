@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import logging
 import os
@@ -9,7 +10,7 @@ import socket
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Optional
+from typing import Any, Callable, Dict, Iterator, Optional
 from urllib.parse import urlsplit
 
 from omegaconf import OmegaConf
@@ -123,13 +124,33 @@ def connect(o: RayConfig, workers: int) -> Any:
         if o.address:
             ray.init(address=o.address, **common)
         else:
-            # on loopback: a Ray for this run needs no other interface
-            ray.init(num_cpus=want["num_cpus"], num_gpus=want["num_gpus"], include_dashboard=False,
-                     object_store_memory=o.object_store_mb * 2**20, _node_ip_address="127.0.0.1", **common)
+            with _on_loopback(ray):
+                ray.init(num_cpus=want["num_cpus"], num_gpus=want["num_gpus"], include_dashboard=False,
+                         object_store_memory=o.object_store_mb * 2**20, **common)
     except (ConnectionError, RuntimeError, ValueError) as exc:
         raise AvosError(f"runner.ray.address={o.address or '(local)'}: Ray did not start: {_last_line(exc)}") from None
     _ours = want
     return ray
+
+
+@contextlib.contextmanager
+def _on_loopback(ray: Any) -> Iterator[None]:
+    """A Ray for this run talks over 127.0.0.1 only. Ray replaces a loopback node address by the
+    machine's outward one unless it treats the machine as a single-node platform; that switch is
+    read by this process's Ray (the constant) and by the Ray processes it starts (the variable)."""
+    from ray._private import ray_constants
+
+    var, old_env, old_const = ray_constants.ENABLE_RAY_CLUSTERS_ENV_VAR, os.environ.get(
+        ray_constants.ENABLE_RAY_CLUSTERS_ENV_VAR), ray_constants.ENABLE_RAY_CLUSTER
+    os.environ[var], ray_constants.ENABLE_RAY_CLUSTER = "0", False
+    try:
+        yield
+    finally:  # a later run of this process may join a real cluster
+        ray_constants.ENABLE_RAY_CLUSTER = old_const
+        if old_env is None:
+            os.environ.pop(var, None)
+        else:
+            os.environ[var] = old_env
 
 
 def _last_line(exc: BaseException) -> str:
