@@ -23,6 +23,7 @@ hydra:
         # paths and URLs would nest job folders, an id list would make a name too long for the file
         # system (every job of a sweep shares it); result-neutral options do not name a job
         exclude_keys: [hydra.run.dir, hydra.sweep.dir, runner.workers, runner.concurrency, runner.progress,
+                       runner.backend, runner.ray.address, runner.ray.num_cpus, runner.ray.num_gpus, runner.ray.memory_mb,
                        llm.api_base, llm.cache_dir, dataset.cache_dir, dataset.path, dataset.ids]
   callbacks:
     sweep_summary:
