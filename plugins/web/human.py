@@ -255,6 +255,10 @@ class Hub:
         """At exit: keep serving until every open page was told the run is done (at most linger_s)."""
         with self.cond:
             self.finished = True
+            for slot in self.slots:  # an episode cut by Ctrl-C is over for its page too (and not recorded)
+                slot.state = "over"
+            for sess in self.sessions.values():
+                sess.slot = None
             self.cond.notify_all()
         if self._untold() and self.linger_s > 0:
             print(f"avos web: the run has ended; telling the open pages at {self.url} for up to {self.linger_s:.0f} s "
