@@ -99,6 +99,8 @@ def flown(tmp_path_factory):
                 views.append(c.get(f"/api/fly/view?episode={s['episode']}").content)
                 if task_id == "1" and a == "Turn Left":
                     seen["bad"] = bad_requests(c, s, hub)
+                if task_id == "2" and a == "Go Up":
+                    seen["live replay"] = {t: c.get("/api/episode", params={"path": ".", "task": t}) for t in ("1", "2")}
                 r = c.post("/api/fly/act", json={"episode": s["episode"], "step": s["step"], "action": a})
                 assert r.status_code == 200, r.text
                 s = r.json()
@@ -162,6 +164,13 @@ def test_a_refused_move_says_why_from_the_uavs_own_pose(flown):
     for msg, (_, action, why) in zip(said, truth):
         assert msg.startswith(f"{action} refused: ") and why.replace("_", " ") in msg
     assert sum(r["counters"]["refused_moves"] for r in recs.values()) == len(truth)
+
+
+def test_the_fly_server_replays_only_finished_episodes_of_its_run(flown):
+    _, seen, tasks = flown
+    done, flying_now = seen["live replay"]["1"], seen["live replay"]["2"]
+    assert done.status_code == 200 and done.json()["task"]["target"] == list(tasks["1"].target_position)
+    assert flying_now.status_code == 404 and flying_now.json()["error"] == "no episode of task '2' in this run"
 
 
 def test_bad_requests_get_a_one_line_4xx_and_change_nothing(flown):
@@ -305,16 +314,26 @@ def test_the_main_tables_human_row_comes_from_human_runs(flown, tmp_path, monkey
     assert "| Human (not run) |" in (sweep / "main_table.md").read_text()
 
 
-def test_the_human_planner_holds_no_segmenter_and_no_llm_even_when_the_run_has_them(tmp_path):
-    from avos_core.runner import Worker
+def test_the_human_agent_reaches_no_simulator_task_or_segmenter(flown, tmp_path):
+    """Not even once the page's replay holds a simulator and the tasks of the run."""
+    from test_ground_truth_channel import _reachable
 
+    from avos_core.interfaces import Segmenter, Simulator
+    from avos_core.runner import Worker
+    from avos_core.types import Segmentation, Task
+
+    run_dir, _, _ = flown
     plugins.load_plugins()
     w = Worker.create(_compose(["agent=human", "dataset=citysim_mini", "+agent.planner.port=0",
-                                "+agent.planner.linger_s=0", f"+agent.planner.run_dir={tmp_path}"]), tmp_path)
+                                "+agent.planner.linger_s=0", f"+agent.planner.run_dir={run_dir}"]), tmp_path)
     try:
         _, agent = w.slots[0]
         assert w.cfg.segmenter.name == "gt" and w.llm is not None  # the default run has both
         assert agent.planner.segmenter is None and agent.planner.llm is None  # what feeds the page
+        r = httpx.get(f"http://127.0.0.1:{agent.planner.hub.port}/api/frame", params={"path": ".", "task": "1", "t": 1})
+        assert r.status_code == 200  # the replay now holds a simulator and the tasks
+        held = {type(x).__name__ for x in _reachable(agent.planner) if isinstance(x, (Simulator, Task, Segmentation, Segmenter))}
+        assert not held, f"the human planner can reach {sorted(held)}"
     finally:
         agent.planner.hub.stop()
         w.close()

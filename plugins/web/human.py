@@ -119,7 +119,6 @@ class Hub:
         self.slots: list[Slot] = []
         self.sessions: dict[str, Session] = {}
         self.finished = False
-        self.server = None
         self.port = port
 
     # ---- the planner's side (runner threads) ----
@@ -283,17 +282,20 @@ class Hub:
         return f"http://{host}:{self.port}/fly"
 
     def stop(self) -> None:
-        if self.server is not None:
-            self.server.stop()
-            self.server = None
         with _HUBS_LOCK:
+            server = _SERVERS.pop(id(self), None)
             if _HUBS.get(self.key) is self:
                 del _HUBS[self.key]
+        if server is not None:
+            server.stop()
 
     key: tuple[str, int] = ("", 0)
 
 
 _HUBS: dict[tuple[str, int], Hub] = {}
+# the server holds the app, whose replay holds a simulator and tasks: kept here, not on the hub,
+# so that nothing the agent holds reaches them
+_SERVERS: dict[int, Any] = {}
 _HUBS_LOCK = threading.Lock()
 
 
@@ -318,8 +320,9 @@ def hub_for(cfg: HumanConfig) -> Hub:
                 return hub
         run_dir = Path(cfg.run_dir) if cfg.run_dir else hydra_run_dir()
         hub = Hub(cfg.host, cfg.port, run_dir, cfg.claim_timeout_s, cfg.linger_s)
-        hub.server = Server(create_app(hub, [run_dir] if run_dir else []), cfg.host, cfg.port)
-        hub.port = hub.server.port
+        server = Server(create_app(hub, [run_dir] if run_dir else []), cfg.host, cfg.port)
+        hub.port = server.port
+        _SERVERS[id(hub)] = server
         hub.key = (cfg.host, cfg.port)
         _HUBS[hub.key] = hub
     atexit.register(hub.linger)
