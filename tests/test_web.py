@@ -4,7 +4,6 @@ and the main table's Human row. The browser itself: tests/test_web_browser.py.""
 from __future__ import annotations
 
 import json
-import os
 import threading
 import time
 from contextlib import contextmanager
@@ -402,3 +401,25 @@ def test_a_planners_decision_info_reaches_the_trace(boxes_tasks):
     res = run_episode(load_task_file(boxes_tasks).tasks[0], avos_testkit.BoxesSim(avos_testkit.BoxesConfig()), agent,
                       RunnerConfig(step_limit=3))
     assert [t["info"] for t in res.trace] == [{"source": "explore", "explore": "Turn Left", "step": k} for k in range(3)]
+
+
+def test_avos_web_serves_the_given_outputs_and_refuses_a_missing_one(tmp_path):
+    import subprocess
+    import sys
+
+    exe = Path(sys.executable).parent / "avos-web"
+    bad = subprocess.run([str(exe), "--outputs", str(tmp_path / "nope")], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stderr.strip() == f"avos-web: error: --outputs {tmp_path / 'nope'} is not a directory"
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "results.jsonl").write_text(json.dumps({"task_id": "1", "agent": "re", "trace": []}) + "\n")
+    p = subprocess.Popen([str(exe), "--outputs", str(tmp_path), "--port", "0"], stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stderr.readline()
+        assert line.startswith("avos web: replay at http://127.0.0.1:") and "warning" not in line
+        url = line.split(" at ")[1].split()[0].replace("/replay", "")
+        assert [r["path"] for r in httpx.get(url + "/api/runs").json()["runs"]] == ["r"]
+        assert httpx.get(url + "/").headers["location"] == "/replay"  # no fly page without a run
+        assert "avos: replay" in httpx.get(url + "/", follow_redirects=True).text
+    finally:
+        p.terminate()
+        p.wait(10)
