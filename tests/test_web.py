@@ -378,6 +378,8 @@ def test_a_sweep_lists_its_members_as_links(tmp_path):
     assert [(r["label"], r["path"], r["total"]["SR"]) for r in w["runs"]] == [
         ("agent=re", "multirun/s/0_agent=re", 0.0), ("agent=fbe", "multirun/s/1_agent=fbe", 100.0)]
     assert "summary.md" in w["tables"]
+    ep = c.get("/api/episode", params={"path": "multirun/s/0_agent=re", "task": "1"}).json()
+    assert ep["same_task"] == [{"root": 0, "path": "multirun/s/1_agent=fbe", "agent": "fbe"}]  # to show side by side
 
 
 def test_a_planners_decision_info_reaches_the_trace(boxes_tasks):
