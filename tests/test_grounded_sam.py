@@ -4,6 +4,8 @@ and saved here; no download) on citysim frames, the one-line errors, and PRPSear
 with it on citysim and on the loopback AirSim double."""
 from __future__ import annotations
 
+import copy
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -113,6 +115,18 @@ def loose(tiny):
     return seg(tiny)
 
 
+def variant(base, **over):
+    """`base` with other inference options and the same loaded models (loading is tested on its own)."""
+    from avos_core.interfaces import check_choices
+
+    out = copy.copy(base)
+    out.cfg = dataclasses.replace(base.cfg, **over)
+    check_choices(out.cfg, "segmenter")
+    out.models = copy.copy(base.models)
+    out.models.cfg = out.cfg
+    return out
+
+
 def test_outputs_have_the_interface_shapes_and_dtypes(loose, frame):
     det = loose.segment(frame, PROMPTS)
     h, w = frame.rgb.shape[:2]
@@ -130,14 +144,14 @@ def test_outputs_have_the_interface_shapes_and_dtypes(loose, frame):
     assert not loose.privileged and loose.vocabulary() == loose.cfg.classes
 
 
-def test_thresholds_cap_and_empty_prompts(tiny, loose, frame):
-    assert len(seg(tiny, box_threshold=1.0).segment(frame, PROMPTS)) == 0
-    none = seg(tiny, text_threshold=1.0).segment(frame, PROMPTS)
+def test_thresholds_cap_and_empty_prompts(loose, frame):
+    assert len(variant(loose, box_threshold=1.0).segment(frame, PROMPTS)) == 0
+    none = variant(loose, text_threshold=1.0).segment(frame, PROMPTS)
     assert len(none) == 0 and none.masks.shape == (0, *frame.rgb.shape[:2])
     full = loose.segment(frame, PROMPTS)
-    top = seg(tiny, max_boxes=3).segment(frame, PROMPTS)
+    top = variant(loose, max_boxes=3).segment(frame, PROMPTS)
     assert top.labels == full.labels[:3] and np.allclose(top.scores, full.scores[:3])
-    mid = seg(tiny, box_threshold=float(np.median(full.scores))).segment(frame, PROMPTS)
+    mid = variant(loose, box_threshold=float(np.median(full.scores))).segment(frame, PROMPTS)
     assert 0 < len(mid) < len(full) and (mid.scores > np.median(full.scores)).all()
     assert len(loose.segment(frame, [])) == 0 and len(loose.segment(frame, ["  "])) == 0
 
@@ -148,7 +162,7 @@ def test_labels_come_only_from_the_prompts_as_given(loose, frame):
     assert set(loose.segment(frame, ["tree"]).labels) == {"tree"}
 
 
-def test_nms_bounds_the_overlap_of_kept_boxes(tiny, frame):
+def test_nms_bounds_the_overlap_of_kept_boxes(loose, frame):
     def worst(det, same_label):
         out = 0.0
         for i in range(len(det)):
@@ -157,18 +171,18 @@ def test_nms_bounds_the_overlap_of_kept_boxes(tiny, frame):
                     out = max(out, float(iou(det.boxes[i], det.boxes[j:j + 1])[0]))
         return out
 
-    off = seg(tiny, nms_iou=1.0, max_boxes=30).segment(frame, PROMPTS)
+    off = variant(loose, nms_iou=1.0, max_boxes=30).segment(frame, PROMPTS)
     thr = worst(off, True) / 2  # half the largest overlap of two boxes of one label: NMS must remove one
     assert thr > 0
-    per = seg(tiny, nms_iou=thr, max_boxes=30).segment(frame, PROMPTS)
-    across = seg(tiny, nms_iou=thr, nms_scope="all", max_boxes=30).segment(frame, PROMPTS)
+    per = variant(loose, nms_iou=thr, max_boxes=30).segment(frame, PROMPTS)
+    across = variant(loose, nms_iou=thr, nms_scope="all", max_boxes=30).segment(frame, PROMPTS)
     assert worst(per, True) <= thr and worst(across, False) <= thr
     assert len(off) > len(per) >= len(across)
 
 
-def test_sam_batching_does_not_change_the_masks(tiny, loose, frame):
+def test_sam_batching_does_not_change_the_masks(loose, frame):
     a = loose.segment(frame, PROMPTS)
-    b = seg(tiny, sam_batch_size=1).segment(frame, PROMPTS)
+    b = variant(loose, sam_batch_size=1).segment(frame, PROMPTS)
     assert a.labels == b.labels and np.array_equal(a.masks, b.masks)
 
 
@@ -187,7 +201,7 @@ def test_prompts_longer_than_the_text_budget_run_in_several_passes(tmp_path, fra
     assert isinstance(s.models, GroundedSam)
 
 
-def test_device_and_dtype_selection(tiny, frame):
+def test_device_and_dtype_selection(tiny, loose, frame):
     import torch
 
     from plugins.grounded_sam.models import resolve_device, resolve_dtype
@@ -204,8 +218,8 @@ def test_device_and_dtype_selection(tiny, frame):
     det = s.segment(frame, PROMPTS)
     assert det.masks.dtype == bool and det.boxes.dtype == np.float64 and det.scores.dtype == np.float64
     if not torch.cuda.is_available():
-        assert seg(tiny).models.device == "cpu"
-        with pytest.raises(AvosError):
+        assert loose.models.device == "cpu" and next(loose.models.detector.parameters()).dtype == torch.float32
+        with pytest.raises(AvosError, match="sees no CUDA device"):
             seg(tiny, device="cuda")
 
 
@@ -215,7 +229,8 @@ def test_missing_or_wrong_models_fail_on_one_line(tiny, tmp_path):
         ({"detector": str(tmp_path / "nope")}, "segmenter.detector='" + str(tmp_path / "nope") + "' is not a directory"),
         ({"sam": "facebook/sam-vit-huge", "cache_dir": str(tmp_path / "cache")},
          "segmenter.sam='facebook/sam-vit-huge' is not in the Hugging Face cache (" + str(tmp_path / "cache")
-         + ") and downloads are off"),
+         + ") and downloads are off (segmenter.allow_download=false); fetch it once with "
+           "`hf download facebook/sam-vit-huge`"),
         ({"sam": str(d)}, f"segmenter.sam='{d}' is a 'grounding-dino' model, not 'sam'"),
     ]
     partial = tmp_path / "partial"
@@ -227,8 +242,6 @@ def test_missing_or_wrong_models_fail_on_one_line(tiny, tmp_path):
             seg(tiny, **over)
         msg = str(e.value)
         assert msg.startswith("segmenter 'grounded_sam': ") and expected in msg and "\n" not in msg, msg
-    hub = _error(lambda: seg(tiny, sam="facebook/sam-vit-huge", cache_dir=str(tmp_path / "cache")))
-    assert "fetch it once with `hf download facebook/sam-vit-huge`" in str(hub)
 
 
 def _error(fn) -> AvosError:

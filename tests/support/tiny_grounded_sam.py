@@ -44,7 +44,7 @@ def build(root: Path, max_text_len: int = 64, seed: int = 0) -> tuple[Path, Path
     sam_cfg = SamConfig(
         vision_config=SamVisionConfig(hidden_size=16, output_channels=16, num_hidden_layers=2, num_attention_heads=2,
                                       image_size=64, patch_size=8, mlp_dim=32, global_attn_indexes=[1], window_size=4,
-                                      num_pos_feats=8),
+                                      num_pos_feats=8, initializer_range=0.02),  # the default 1e-10 gives denormals
         prompt_encoder_config=SamPromptEncoderConfig(hidden_size=16, image_size=64, patch_size=8, mask_input_channels=4),
         mask_decoder_config=SamMaskDecoderConfig(hidden_size=16, mlp_dim=32, num_hidden_layers=2, num_attention_heads=2,
                                                  iou_head_hidden_dim=16))
