@@ -184,6 +184,11 @@ def test_sam_batching_does_not_change_the_masks(loose, frame):
     a = loose.segment(frame, PROMPTS)
     b = variant(loose, sam_batch_size=1).segment(frame, PROMPTS)
     assert a.labels == b.labels and np.array_equal(a.masks, b.masks)
+    # each mask follows its own box through the batches: reversed boxes, reversed masks
+    boxes = a.boxes[:6]
+    m = variant(loose, sam_batch_size=4).models.masks(frame.rgb, boxes)
+    assert np.array_equal(loose.models.masks(frame.rgb, boxes[::-1].copy()), m[::-1])
+    assert len({mk.tobytes() for mk in m}) > 1  # the masks depend on the box
 
 
 def test_prompts_longer_than_the_text_budget_run_in_several_passes(tmp_path, frame):
