@@ -11,7 +11,7 @@ from avos_core.interfaces import KINDS
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 # config groups: one per component node's top level (agent holds the three stages), plus these two
-AVOS_GROUPS = tuple(dict.fromkeys([k.path.split(".")[0] for k in KINDS.values()] + ["experiment", "runner"]))
+AVOS_GROUPS = tuple(dict.fromkeys([k.path.split(".")[0] for k in KINDS.values()] + ["experiment", "runner", "ablation"]))
 
 
 def hydra_message(exc: BaseException) -> str:

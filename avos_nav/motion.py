@@ -44,24 +44,30 @@ def in_bounds_moves(pose: Pose, scene: SceneInfo) -> list[Action]:
 
 
 def action_toward_offset(offset: tuple[float, float, float], feasible: list[Action], step_x: float,
-                         step_z: float) -> Action:
+                         step_z: float, max_depression: float | None = None) -> Action:
     """`action_toward` for a goal given as (ahead, left, up) metres from the UAV (a candidate's offset)."""
     scene = SceneInfo("offset", -np.inf, np.inf, -np.inf, np.inf, -np.inf, np.inf, step_x=step_x, step_z=step_z)
-    return action_toward(Pose(0.0, 0.0, 0.0), np.asarray(offset, float), scene, list(feasible))
+    return action_toward(Pose(0.0, 0.0, 0.0), np.asarray(offset, float), scene, list(feasible), max_depression)
 
 
-def action_toward(pose: Pose, goal: np.ndarray, scene: SceneInfo, candidates: list[Action] | None = None) -> Action:
+def action_toward(pose: Pose, goal: np.ndarray, scene: SceneInfo, candidates: list[Action] | None = None,
+                  max_depression: float | None = None) -> Action:
     """The move that best approaches `goal`: turn when it lies behind, climb or descend to its height.
 
     Among translations (forward, left, right, up, down) the one that most reduces the distance
     to the goal wins; when the goal is behind the UAV (more than 135 degrees off the heading) a
-    turn toward it is preferred so that the camera can see where the UAV is going.
+    turn toward it is preferred so that the camera can see where the UAV is going. With
+    `max_depression` (degrees), a goal lying farther below the horizon than that is descended to
+    first: the camera looks level, so flying on would drop it out of the bottom of the view.
     """
     cands = candidates if candidates is not None else in_bounds_moves(pose, scene)
     if not cands:
         return Action.TURN_LEFT
     delta = np.asarray(goal, float) - pose.position
     horiz = float(np.hypot(delta[0], delta[1]))
+    if max_depression is not None and Action.GO_DOWN in cands and delta[2] < -0.5 * scene.step_z \
+            and np.degrees(np.arctan2(-delta[2], max(horiz, 1e-6))) > max_depression:
+        return Action.GO_DOWN
     if horiz > 1e-6:
         bearing = normalize_yaw(np.degrees(np.arctan2(delta[1], delta[0])) - pose.yaw)
         if abs(bearing) > 135.0:

@@ -45,7 +45,7 @@ def test_the_default_config_composes():
 
 @pytest.mark.parametrize("group, option", group_files())
 def test_every_group_option_composes(group, option):
-    cfg = compose_cfg([f"{group}={option}"])
+    cfg = compose_cfg([f"{'+' if group == 'ablation' else ''}{group}={option}"])  # ablation/ is not in the defaults list
     validate_all(cfg)
 
 

@@ -53,12 +53,13 @@ class OfflineConfig:
     context_attraction: float = 0.55  # scale of the table's near-by weights (max 0.8 -> 0.44, below the exploitation threshold)
     unrelated_attraction: float = 0.05  # attraction of a class the table does not relate to the target
     ocr: bool = True  # read the lettering on candidates of the target's class (PP-OCR); false: colours and shape only
-    ocr_range: float = 50.0  # metres within which a candidate's lettering is read
+    ocr_range: float = 100.0  # metres within which a candidate's lettering is read (the depth clip: a facade name is legible from afar)
     ocr_min_height: int = 10  # pixels a candidate's box must be tall for its lettering to be read
     ocr_min_score: float = 0.15  # appearance score a candidate needs before it is worth reading
     ocr_per_view: int = 2  # candidates read per view at most, best-scored first (a reading costs ~0.1 s)
     name_match: float = 0.75  # fuzzy match of a reading with the target's name that counts as the name
     name_score: float = 0.9  # score of a candidate showing the target's name
+    unread_threshold: float = 0.85  # score a named target needs when its name was not read on it (out of view, too small)
     name_mismatch: float = 0.1  # factor on a candidate showing other lettering than the target's name
 
     def validate(self) -> None:

@@ -109,8 +109,8 @@ class Decisions:
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any], closer: bool = True) -> tuple[bool, float, int]:
         """Best candidate by appearance x size x distance trust; identified when over the threshold and
-        no farther than `confirm_distance` (a look-alike is never confirmed from afar), and, for a
-        target the text names, only when its name was read on it (with `ocr`)."""
+        no farther than `confirm_distance` (a look-alike is never confirmed from afar); a target the
+        text names needs its name read on it, or `unread_threshold` (with `ocr`)."""
         best, best_i, best_ok = 0.0, -1, False
         # an estimated range errs, so confirm inside the success radius; stretch it only when
         # the UAV cannot get nearer (a facade with obstacles in front of it)
@@ -121,16 +121,23 @@ class Decisions:
             trust = 0.0 if d is None else min(1.0, reach / max(d, 1e-6))
             if score * trust > best:
                 best, best_i, best_ok = score * trust, i, d is not None and d <= reach
-        if best_ok and self.cfg.ocr and own_name(text) and best_i not in self._named:
-            best_ok = False  # a model would not call "Jade Mart" found before reading the sign
-        return best_ok and best >= self.cfg.identify_threshold, float(best), best_i
+        need = self.cfg.identify_threshold
+        if self.cfg.ocr and own_name(text) and best_i not in self._named:
+            # a model would not call "Jade Mart" found before reading the sign, unless the sign is
+            # out of view (a facade name seen from below) and everything else matches
+            need = self.cfg.unread_threshold
+        return best_ok and best >= need, float(best), best_i
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any]) -> int:
-        """Index of the candidate that looks like the target at any distance (score over
+        """Index of the candidate beyond `confirm_distance` that looks like the target (score over
         `sight_threshold`), -1 when none: what a model would fly closer to before confirming."""
+        def judged(i: int) -> bool:  # in confirmation range and not identified: flying to it shows nothing new
+            d = self.centre_range(candidates[i])
+            return d is not None and d <= self.cfg.confirm_distance
+
         scored = [(score, i) for i, score in self.scored(target_image, view, text, category, candidates)
-                  if score >= self.cfg.sight_threshold]
+                  if score >= self.cfg.sight_threshold and not judged(i)]
         return max(scored)[1] if scored else -1
 
     def rng(self, *keys: Any) -> np.random.Generator:

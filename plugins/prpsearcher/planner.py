@@ -13,7 +13,7 @@ from avos_nav.geometry import segment_blocked
 from avos_core.interfaces import Memory, Planner
 from avos_nav.maps import VoxelGrid, render_depth, visible_in_depth, visible_in_observation
 from avos_nav.motion import INVERSE, action_toward, in_bounds_moves, pose_key, predict
-from plugins.prpsearcher.queries import FALLBACKS, Advice, PlanningQuery
+from plugins.prpsearcher.queries import FALLBACKS, Advice, PlanAnswer, PlanningQuery
 from plugins.prpsearcher.uncertainty import ATTENUATIONS, UncertaintyMap
 from avos_core.types import Action, Decision, Observation, Pose, TaskView
 
@@ -47,9 +47,11 @@ class PlannerConfig:
     goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped (also after 2 back-and-forth advices)
     revisit_window: int = 16  # exploitation never advises a move back to a pose of this many last steps (0: off)
     dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
+    initial_scan: bool = True  # turn to look all four ways in the first three steps (unless the target is sighted): a person's first move
     pursue: bool = True  # keep flying toward a candidate the answer approached until it is confirmed or ruled out
     pursuit_patience: int = 12  # steps a sighted candidate is pursued without being seen again
-    rule_out_radius: float = 12.0  # metres: reached without being confirmed, a sighted place is ruled out this far around
+    max_depression: float = 30.0  # degrees below the horizon past which a pursued place is descended to (the view's half height is ~37)
+    reach_radius: float = 12.0  # metres: this near the sighted place the pursuit ends (the view decides from there)
 
     def validate(self) -> None:
         if self.theta < 0:
@@ -146,7 +148,6 @@ class PRPPlanner(Planner):
         "last_reward_fraction": "Reward(a*) / the IPT normaliser at the last check",
         "sighted": "world position of the candidate being pursued, or None",
         "sighted_steps": "steps since the pursued candidate was last approached",
-        "ruled_out": "world positions of sighted candidates reached and not confirmed",
         **TIMINGS,
     }
 
@@ -165,7 +166,7 @@ class PRPPlanner(Planner):
         memory.last = None
         memory.goal, memory.goal_steps, memory.goal_flips = None, 0, 0
         memory.advice_log = []
-        memory.sighted, memory.sighted_steps, memory.ruled_out = None, 0, []
+        memory.sighted, memory.sighted_steps = None, 0
         memory.counters["N_theta"] += 0
 
     # -- uncertainty ------------------------------------------------------------------------
@@ -322,11 +323,7 @@ class PRPPlanner(Planner):
             memory.goal_steps = 0
         memory.goal = goal
         last = memory.last[1] if memory.last is not None else None
-        # never advise a move back to a pose of the last few steps: cycling sees nothing new
-        recent = {pose_key(p) for p in memory.trajectory[-self.cfg.revisit_window - 1:-1]}
-        towards = [a for a in feasible if pose_key(predict(obs.pose, a, self.task.scene)) not in recent]
-        towards = [a for a in towards if a is not INVERSE.get(last)] or feasible
-        advice = action_toward(obs.pose, goal, self.task.scene, towards)
+        advice = action_toward(obs.pose, goal, self.task.scene, self._onward(obs, memory, feasible))
         if memory.goal_steps > 0 and last is not None and INVERSE.get(advice) is last:
             memory.goal_flips += 1  # the advice undoes the last move: the goal cannot be approached from here
         if memory.goal_steps == 0:
@@ -347,29 +344,32 @@ class PRPPlanner(Planner):
         p = obs.pose.position
         return np.array([p[0] + a * h[0] - l * h[1], p[1] + a * h[1] + l * h[0], p[2] + u])
 
-    def _not_ruled_out(self, obs: Observation, memory: Memory, candidates: list) -> list:
-        """Candidates away from every place already reached and rejected."""
-        if not memory.ruled_out:
-            return candidates
-        bad = np.asarray(memory.ruled_out)
-        r = self.cfg.rule_out_radius
-        return [c for c in candidates if c.offset is None
-                or np.min(np.linalg.norm(bad - self._world(obs, c.offset), axis=1)) > r]
-
     def _pursuit(self, obs: Observation, memory: Memory, feasible: list[Action]) -> Optional[Advice]:
-        """The move toward the place sighted earlier; the place is ruled out once the UAV is near
-        it (nothing there was confirmed) or after `pursuit_patience` steps."""
+        """The move toward the place sighted earlier, until the UAV is within `reach_radius` of it
+        (what is there is then judged from the view) or after `pursuit_patience` steps."""
         goal = memory.sighted
         if goal is None:
             return None
         memory.sighted_steps += 1
-        near = float(np.linalg.norm(goal - obs.pose.position)) <= self.cfg.rule_out_radius
-        if near or memory.sighted_steps > self.cfg.pursuit_patience:
-            memory.ruled_out.append(goal)
+        if float(np.linalg.norm(goal - obs.pose.position)) <= self.cfg.reach_radius:
             memory.sighted = None
-            memory.counters["pursuits_ruled_out"] += 1
+            memory.counters["pursuits_reached"] += 1
             return None
-        return Advice(action_toward(obs.pose, goal, self.task.scene, feasible), 1.0)
+        if memory.sighted_steps > self.cfg.pursuit_patience:
+            memory.sighted = None
+            memory.counters["pursuits_given_up"] += 1
+            return None
+        return Advice(action_toward(obs.pose, goal, self.task.scene, self._onward(obs, memory, feasible),
+                                    self.cfg.max_depression), 1.0)
+
+    def _onward(self, obs: Observation, memory: Memory, feasible: list[Action]) -> list[Action]:
+        """Feasible moves that neither undo the last one nor return to a pose of the last
+        `revisit_window` steps (all of them when none is left): chasing a goal that no feasible
+        move approaches otherwise alternates Turn Left / Turn Right or Go Up / Go Down."""
+        last = memory.last[1] if memory.last is not None else None
+        recent = {pose_key(p) for p in memory.trajectory[-self.cfg.revisit_window - 1:-1]}
+        towards = [a for a in feasible if pose_key(predict(obs.pose, a, self.task.scene)) not in recent]
+        return [a for a in towards if a is not INVERSE.get(last)] or feasible
 
     # -- the step -------------------------------------------------------------------------------
     def plan(self, obs: Observation, memory: Memory) -> Decision:
@@ -390,12 +390,15 @@ class PRPPlanner(Planner):
         candidates = list(getattr(memory, "candidates", []))
         pursuit = None
         if self.cfg.pursue:
-            candidates = self._not_ruled_out(obs, memory, candidates)
             pursuit = self._pursuit(obs, memory, feasible)
         q = PlanningQuery(self.task.target_text, obs.rgb, tuple(feasible), memory.target_image, self.task.category,
                           exploit, explore, candidates, self.cfg.fallback,
                           self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z, pursuit)
         answer = self.llm.ask(q, memory.counters)
+        if self.cfg.initial_scan and memory.step < 3 and answer.source not in ("identified", "approach") \
+                and Action.TURN_LEFT in feasible:
+            # the advice rests on what one view showed; three turns show the other three ways first
+            answer = PlanAnswer(Action.TURN_LEFT, False, "scan")
         if self.cfg.pursue and answer.source == "approach" and 0 <= answer.candidate < len(candidates) \
                 and candidates[answer.candidate].offset is not None:
             memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].offset), 0

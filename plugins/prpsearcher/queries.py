@@ -182,7 +182,8 @@ class PlanningQuery(Query):
             return PlanAnswer(Action.STOP, True, "identified")
         seen = kit.sighting(self.target_image, self.view, self.target_text, self.category, self.candidates)
         if seen >= 0 and self.candidates[seen].offset is not None and self.feasible:
-            move = action_toward_offset(self.candidates[seen].offset, list(self.feasible), self.step_x, self.step_z)
+            move = action_toward_offset(self.candidates[seen].offset, list(self.feasible), self.step_x, self.step_z,
+                                        max_depression=30.0)  # the level camera loses what lies steeply below
             if move in (Action.TURN_LEFT, Action.TURN_RIGHT) and abs(self.candidates[seen].offset[1]) < self.candidates[seen].offset[0]:
                 # in front, and no move gets nearer: turning away would lose it, so judge it from here
                 if kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates, closer=False)[0]:

@@ -1,0 +1,8 @@
+# @package _global_
+# No use of the text's context: colours and floor counts named in the text do not score
+# candidates, and classes the text mentions or the commonsense table relates get no attraction.
+llm:
+  text_colour_weight: 0.0
+  storey_tolerance: 1.0e9
+  mention_attraction: 0.05
+  context_attraction: 0.0
