@@ -11,7 +11,8 @@ Parts: render (the renderer's frame), sim (the rest of sim.step / observe: swept
 the frame cache), oracle (`target_visible` and `target_pixels`), privileged (the ground-truth frame
 and its hand-over), segment (the segmenter), perceive (the perceiver's own work: maps), reason
 (the reasoner's own work), llm (`LLM.ask`: the offline reasoner's identification, GrabCut
-included), grabcut (cv2.grabCut, wherever it is called), plan (the planner's own work), runner
+included), grabcut (cv2.grabCut, wherever it is called), ocr (the offline reasoner's PP-OCR
+engine, each reading it runs), plan (the planner's own work), runner
 (the rest of the step), write (EpisodeResult.to_dict + a results.jsonl append with fsync, per
 step), setup (reset of simulator and agent, per step). All in ms per step, means over the steps flown.
 
@@ -40,7 +41,7 @@ from pathlib import Path  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-PARTS = ("render", "sim", "oracle", "privileged", "segment", "perceive", "reason", "llm", "grabcut", "plan", "runner",
+PARTS = ("render", "sim", "oracle", "privileged", "segment", "perceive", "reason", "llm", "grabcut", "ocr", "plan", "runner",
          "write", "setup")
 
 
@@ -138,6 +139,8 @@ def profile(agent: str, tasks, extra: list[str], timers: Timers) -> tuple[int, f
     timers.wrap(ag, "reset", "setup")
     grab = cv2.grabCut
     cv2.grabCut = lambda *a, **k: timers.run("grabcut", grab, *a, **k)
+    if llm is not None and hasattr(llm, "reader"):  # the offline reasoner's PP-OCR readings (cache misses)
+        timers.wrap(llm.reader, "_run", "ocr")
     steps, wall = 0, 0.0
     try:
         with tempfile.TemporaryDirectory() as tmp:

@@ -68,6 +68,11 @@ class TextReader:
             # scales every short side up to 736 pixels, ~20x the work on a sign crop)
         return self._engine
 
+    def _run(self, rgb: np.ndarray) -> list:
+        """PP-OCR's detection + recognition on an RGB image: [(box, text, confidence), ...]."""
+        res, _ = self._load()(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), use_cls=False)
+        return res or []
+
     def read(self, rgb: np.ndarray, box=None, min_side: int = 96) -> list[tuple[str, float]]:
         """(text, confidence) of every line read in `rgb` (or its `box` crop, padded), scaled up
         so that its short side has `min_side` pixels (small lettering is illegible to the
@@ -92,8 +97,7 @@ class TextReader:
         img = cv2.copyMakeBorder(img, 16, 16, 16, 16, cv2.BORDER_REPLICATE)  # text touching the edge is missed
         if self.counters is not None:
             self.counters["ocr_calls"] += 1
-        res, _ = self._load()(cv2.cvtColor(img, cv2.COLOR_RGB2BGR), use_cls=False)
-        out = [(str(t), float(s)) for _, t, s in (res or []) if float(s) >= self.min_score and squash(str(t))]
+        out = [(str(t), float(s)) for _, t, s in self._run(img) if float(s) >= self.min_score and squash(str(t))]
         self._cache[key] = out
         if len(self._cache) > self.CACHE:
             self._cache.popitem(last=False)

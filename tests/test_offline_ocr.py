@@ -1,0 +1,72 @@
+"""The offline reasoner reads lettering (PP-OCR, offline) and uses names from the target text."""
+from collections import Counter
+
+import cv2
+import numpy as np
+import pytest
+
+from avos_core.queries import Candidate
+from plugins.offline_llm import OfflineConfig, OfflineLLM
+from plugins.offline_llm.ocr import TextReader, name_match, squash
+from plugins.offline_llm.text import context_names, own_name
+
+
+def sign(text: str, w: int = 360, h: int = 70, bg=(40, 40, 160), fg=(255, 255, 255)) -> np.ndarray:
+    img = np.full((h, w, 3), bg, np.uint8)
+    cv2.putText(img, text, (12, h - 22), cv2.FONT_HERSHEY_DUPLEX, 1.1, fg, 2, cv2.LINE_AA)
+    return img
+
+
+@pytest.mark.parametrize("text, own, context", [
+    ("A convenience store named Jade Mart with a green signboard", "Jade Mart", []),
+    ("A red signboard with the words RAINBOW BANK on the silver 3-storey building", "RAINBOW BANK", []),
+    ("The Lotus Post Office, a grey building with 5 floors beside the lawn", "Lotus Post Office", []),
+    ("A billboard advertising SKY AIR on poles next to the yellow fire hydrant", "SKY AIR", []),
+    ("A white sign with the word CAFE on it perpendicular to the building next to the red sign reading SPA",
+     "CAFE", ["SPA"]),
+    ("A yellow fire hydrant next to Sunrise Bread House", None, ["Sunrise Bread House"]),
+    ("A white building with 4 floors next to the Real Estate billboard", None, ["Real Estate"]),
+    ("A green jeep", None, []),
+])
+def test_names_in_target_texts(text, own, context):
+    assert own_name(text) == own
+    assert context_names(text) == context
+
+
+def test_name_match_is_fuzzy_and_ignores_spacing():
+    assert name_match("LOTUSPOSTOFFiCE", "Lotus Post Office") == 1.0
+    assert name_match("SUNHY PET SHOP", "Sunny Pet Shop") > 0.9
+    assert name_match("ROVALMART", "Lotus Post Office") < 0.5
+    assert name_match("", "Jade Mart") == 0.0 and squash("Jade  Mart!") == "JADEMART"
+
+
+def test_reader_reads_rendered_lettering_and_counts_its_calls():
+    reader = TextReader()
+    reader.counters = Counter()
+    lines = reader.read(sign("JADE MART"))
+    assert any(name_match(t, "Jade Mart") >= 0.75 for t, _ in lines), lines
+    assert reader.read(np.full((70, 360, 3), 90, np.uint8)) == []  # no lettering, nothing read
+    again = reader.read(sign("JADE MART"))  # the same pixels: from the cache, not read again
+    assert again == lines and reader.counters["ocr_calls"] == 2
+
+
+def _view_with(sign_img: np.ndarray) -> tuple[np.ndarray, Candidate]:
+    view = np.full((480, 640, 3), 120, np.uint8)
+    view[200:270, 140:500] = sign_img
+    mask = np.zeros((480, 640), bool)
+    mask[200:270, 140:500] = True
+    return view, Candidate((140, 200, 500, 270), "signboard", 1.0, 12.0, mask, (12.0, 0.0, 0.0), None, 8.0)
+
+
+def test_a_named_target_is_identified_only_where_its_name_reads():
+    llm = OfflineLLM(OfflineConfig())
+    text = "A blue signboard with the words JADE MART"
+    right, cand = _view_with(sign("JADE MART"))
+    wrong, cand2 = _view_with(sign("CITY BANK"))
+    target = sign("JADE MART")
+    ok, conf, idx = llm.identify(target, right, text, "sign", [cand])
+    assert ok and idx == 0 and conf >= llm.cfg.name_score - 1e-9
+    ok2, conf2, _ = llm.identify(target, wrong, text, "sign", [cand2])
+    assert not ok2 and conf2 < llm.cfg.identify_threshold  # same colours, other lettering: counter-evidence
+    _, plain, _ = OfflineLLM(OfflineConfig(ocr=False)).identify(target, wrong, text, "sign", [cand2])
+    assert conf2 == pytest.approx(plain * llm.cfg.name_mismatch)  # the colour score, cut by the wrong lettering
