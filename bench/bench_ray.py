@@ -9,7 +9,7 @@ per Ray worker), and prints wall time, throughput, the Ray start-up cost the bac
 whether the two `results.jsonl` are identical (timing fields aside). The machine may be shared:
 both runs go back to back so that they see about the same load; `uptime` is printed before each.
 
-`--same` runs every agent config of conf/agent/ (or `--agents`) on 8 citysim_mini tasks, as
+`--same` runs every agent config but `human` (or `--agents`) on 8 citysim_mini tasks, as
 tests/test_reproducibility.py does, with `backend=local` and `backend=ray` and compares records.
 """
 from __future__ import annotations
@@ -102,7 +102,8 @@ def main() -> None:
         sys.path.insert(0, str(ROOT))
         from avos_core.cli import group_options
 
-        same_records(args.agents.split(",") if args.agents else group_options("agent"))
+        # agent=human waits for a person at each step (tests/test_web.py flies it through its page)
+        same_records(args.agents.split(",") if args.agents else [a for a in group_options("agent") if a != "human"])
     else:
         side_by_side(args, extra)
 
