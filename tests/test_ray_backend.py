@@ -9,7 +9,9 @@ import os
 import signal
 import socket
 import subprocess
+import sys
 import time
+import types
 from pathlib import Path
 
 import pytest
@@ -203,3 +205,18 @@ def test_a_killed_ray_worker_and_a_killed_driver_lose_and_duplicate_nothing(boxe
     ids = [r["task_id"] for r in after]
     assert sorted(ids) == [str(i) for i in range(1, 7)] and after[: len(before)] == before, "each task exactly once"
     assert lines(out) == lines(tmp_path / "local"), "an episode run again gives the record it would have given"
+
+
+def test_a_worker_that_cannot_start_fails_the_run_on_one_line(boxes_tasks, tmp_path, monkeypatch):
+    """A plugin the driver has and the workers cannot import (a package missing on a node)."""
+    mod = types.ModuleType("avos_driver_only_plugin")  # importable in no other process
+    monkeypatch.setitem(sys.modules, mod.__name__, mod)
+    plugins.register_plugin(mod, "driver_only")
+    try:
+        with pytest.raises(AvosError) as e:
+            run(tmp_path / "run", *boxes(boxes_tasks, monkeypatch, *RAY))
+    finally:
+        plugins.unregister_plugin("driver_only")
+    msg = str(e.value)
+    assert msg.startswith("a Ray worker could not start: ") and "avos_driver_only_plugin" in msg and "\n" not in msg, msg
+    assert not (tmp_path / "run" / "results.jsonl").exists()
