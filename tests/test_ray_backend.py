@@ -220,3 +220,15 @@ def test_a_worker_that_cannot_start_fails_the_run_on_one_line(boxes_tasks, tmp_p
     msg = str(e.value)
     assert msg.startswith("a Ray worker could not start: ") and "avos_driver_only_plugin" in msg and "\n" not in msg, msg
     assert not (tmp_path / "run" / "results.jsonl").exists()
+
+
+def test_max_episode_errors_and_retry_errors_keep_their_rules_on_ray(boxes_tasks, tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    said = run(out, *boxes(boxes_tasks, monkeypatch, "++simulator.fail_on_task=1", "++simulator.delay_s=0.05",
+                           "++runner.max_episode_errors=1", *RAY))
+    first = read_jsonl(out / "results.jsonl")
+    assert [r["task_id"] for r in first if r["error"]] == ["1"] and len(first) < 6, said
+    assert "run stopped early" in said
+    run(out, *boxes(boxes_tasks, monkeypatch, "++runner.retry_errors=true", *RAY))
+    ids = [r["task_id"] for r in read_jsonl(out / "results.jsonl")]
+    assert sorted(ids) == [str(i) for i in range(1, 7)] and not any(r["error"] for r in read_jsonl(out / "results.jsonl"))
