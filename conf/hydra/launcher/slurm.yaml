@@ -11,7 +11,7 @@ account: null
 nodes: 1
 tasks_per_node: 1
 cpus_per_task: 32  # pass runner.workers=32 too: episodes run in that many processes on the node
-mem_gb: 32
+mem_gb: 48  # a worker holds about 1.5 GB (docs/scaling.md)
 timeout_min: 240  # 605 episodes x 2.8 CPU-s / 32 workers is about 1 min; LLM latency is what takes hours
 array_parallelism: 32  # jobs running at once (the main table has 9, the ablations 3 to 5)
 max_num_timeout: 3  # a job killed at its time limit is requeued and resumes its run dir
