@@ -5,7 +5,8 @@ the names a target text gives.
 OCR is the costliest thing the offline reasoner does (about 0.1 s a crop on one core against
 ~2 ms for a colour match), so `TextReader` only reads what a decision needs, remembers every
 reading by the crop's pixels (a pure function of them: the cache cannot change a result), and
-counts its calls so that a run shows what reading cost.
+counts the readings asked for (cache hits included, so the count depends on the episode alone;
+`bench/bench_step.py` times the engine itself).
 """
 from __future__ import annotations
 
@@ -87,6 +88,8 @@ class TextReader:
                 return []
             img = np.ascontiguousarray(img[y0:y1, x0:x1])
         key = hashlib.sha1(img.tobytes()).digest() + repr(img.shape).encode() + str(min_side).encode()
+        if self.counters is not None:  # every reading asked for, cached or not: a count that cannot depend on what ran before
+            self.counters["ocr_calls"] += 1
         hit = self._cache.get(key)
         if hit is not None:
             self._cache.move_to_end(key)
@@ -95,8 +98,6 @@ class TextReader:
         if s > 1.0:
             img = cv2.resize(img, None, fx=min(s, 6.0), fy=min(s, 6.0), interpolation=cv2.INTER_CUBIC)
         img = cv2.copyMakeBorder(img, 16, 16, 16, 16, cv2.BORDER_REPLICATE)  # text touching the edge is missed
-        if self.counters is not None:
-            self.counters["ocr_calls"] += 1
         out = [(str(t), float(s)) for _, t, s in self._run(img) if float(s) >= self.min_score and squash(str(t))]
         self._cache[key] = out
         if len(self._cache) > self.CACHE:
