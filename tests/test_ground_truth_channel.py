@@ -82,6 +82,9 @@ def registered():
     if "isolation_probe" not in names:
         plugins.register_plugin(probe_plugin, "isolation_probe")
     yield
+    # the probe is an object, not an importable module: left registered, later tests that start
+    # worker processes (which re-import hand-registered plugins by module name) would fail
+    plugins.unregister_plugin("isolation_probe")
 
 
 @pytest.fixture(scope="module")
