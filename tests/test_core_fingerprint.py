@@ -15,7 +15,7 @@ def _fp(*overrides: str):
 
 
 def test_a_default_said_out_loud_is_the_same_config():
-    assert _fp()[0] == _fp("++llm.identify_threshold=0.6", "++agent.planner.theta=0.1")[0]
+    assert _fp()[0] == _fp("++llm.identify_threshold=0.65", "++agent.planner.theta=0.1")[0]
 
 
 def test_a_changed_default_in_code_changes_the_fingerprint_and_is_named(monkeypatch):
