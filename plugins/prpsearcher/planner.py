@@ -50,7 +50,7 @@ class PlannerConfig:
     initial_scan: bool = True  # turn to look all four ways in the first three steps (unless the target is sighted): a person's first move
     pursue: bool = True  # keep flying toward a candidate the answer approached until it is confirmed or ruled out
     pursuit_patience: int = 12  # steps a sighted candidate is pursued without being seen again
-    max_depression: float = 30.0  # degrees below the horizon past which a pursued place is descended to (the view's half height is ~37)
+    max_depression: float = 30.0  # degrees below the horizon past which a sighted or pursued place is descended to (the view's half height is ~37)
     reach_radius: float = 12.0  # metres: this near the sighted place the pursuit ends (the view decides from there)
 
     def validate(self) -> None:
@@ -393,7 +393,8 @@ class PRPPlanner(Planner):
             pursuit = self._pursuit(obs, memory, feasible)
         q = PlanningQuery(self.task.target_text, obs.rgb, tuple(feasible), memory.target_image, self.task.category,
                           exploit, explore, candidates, self.cfg.fallback,
-                          self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z, pursuit)
+                          self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z, pursuit,
+                          self.cfg.max_depression)
         answer = self.llm.ask(q, memory.counters)
         if self.cfg.initial_scan and memory.step < 3 and answer.source not in ("identified", "approach") \
                 and Action.TURN_LEFT in feasible:

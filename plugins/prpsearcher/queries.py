@@ -108,6 +108,7 @@ class PlanningQuery(Query):
     step_x: float = 10.0  # the scene's horizontal move, metres (offline: to plan an approach)
     step_z: float = 5.0  # the scene's vertical move, metres
     pursuit: Optional[Advice] = None  # the move toward a candidate sighted at an earlier step, while it is pursued
+    max_depression: Optional[float] = 30.0  # degrees below the horizon past which an approach descends first (planner's setting)
 
     @property
     def actions(self) -> tuple[Action, ...]:
@@ -183,7 +184,7 @@ class PlanningQuery(Query):
         seen = kit.sighting(self.target_image, self.view, self.target_text, self.category, self.candidates)
         if seen >= 0 and self.candidates[seen].offset is not None and self.feasible:
             move = action_toward_offset(self.candidates[seen].offset, list(self.feasible), self.step_x, self.step_z,
-                                        max_depression=30.0)  # the level camera loses what lies steeply below
+                                        self.max_depression)  # the level camera loses what lies steeply below
             if move in (Action.TURN_LEFT, Action.TURN_RIGHT) and abs(self.candidates[seen].offset[1]) < self.candidates[seen].offset[0]:
                 # in front, and no move gets nearer: turning away would lose it, so judge it from here
                 if kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates, closer=False)[0]:
