@@ -33,8 +33,10 @@ $(STAMP): pyproject.toml | system-deps
 	@command -v $(PY) >/dev/null || { echo "error: $(PY) not found (Python 3.11 is required)"; exit 1; }
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	# compat mode puts the checkout on sys.path, so hydra_plugins/ and conf/ are found as they are
-	$(BIN)/pip install -q -e ".[dev]" --config-settings editable_mode=compat
+	$(BIN)/pip install -q -e ".[dev]"
+	# Hydra finds its plugins by listing the hydra_plugins/ folders on sys.path, which an editable
+	# install's import hook cannot list: the checkout goes on sys.path for hydra_plugins/avos_searchpath
+	$(BIN)/python -c "import sysconfig; print(sysconfig.get_paths()['purelib'])" | xargs -I{} sh -c 'echo "$(CURDIR)" > {}/avos-checkout.pth'
 	touch $(STAMP)
 
 clean:

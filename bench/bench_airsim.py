@@ -21,8 +21,8 @@ from omegaconf import OmegaConf  # noqa: E402
 from avos_core.config import validate  # noqa: E402
 from avos_core.tasks import load_task_file  # noqa: E402
 from avos_core.types import Action  # noqa: E402
-from plugins.airsim import protocol as P  # noqa: E402
-from plugins.airsim.rpc import MsgpackRpcClient  # noqa: E402
+from avos_plugins.airsim import protocol as P  # noqa: E402
+from avos_plugins.airsim.rpc import MsgpackRpcClient  # noqa: E402
 
 
 def timed(fn, n):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from plugins.citysim.benchmark.generate import generate  # noqa: E402
+from avos_plugins.citysim.benchmark.generate import generate  # noqa: E402
 
 
 def main() -> None:

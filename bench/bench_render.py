@@ -41,10 +41,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 
 from avos_core.types import Pose  # noqa: E402
-from plugins.citysim import raster  # noqa: E402
-from plugins.citysim.builder import build_city  # noqa: E402
-from plugins.citysim.render import Renderer  # noqa: E402
-from plugins.citysim.scenes import SCENES  # noqa: E402
+from avos_plugins.citysim import raster  # noqa: E402
+from avos_plugins.citysim.builder import build_city  # noqa: E402
+from avos_plugins.citysim.render import Renderer  # noqa: E402
+from avos_plugins.citysim.scenes import SCENES  # noqa: E402
 
 
 def poses(scene, n: int) -> list[Pose]:

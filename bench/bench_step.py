@@ -110,8 +110,8 @@ def profile(agent: str, tasks, extra: list[str], timers: Timers) -> tuple[int, f
     from avos_core.config import build, build_agent, runner_config
     from avos_core.results import ResultsStore
     from avos_core.runner import run_episode
-    from plugins.citysim import city as city_mod
-    from plugins.citysim import raster, render
+    from avos_plugins.citysim import city as city_mod
+    from avos_plugins.citysim import raster, render
 
     cfg = cli._compose([f"agent={agent}", "dataset=citysim_mini", "dataset.progress=false", "runner.progress=false", *extra])
     rc = runner_config(cfg)

@@ -13,8 +13,8 @@ from airsim_server import FakeAirSim, write_palette
 from avos_core.errors import AvosError
 from avos_core.frames import (enu_to_ned, enu_yaw_to_ned, flip_yz, flip_yz_quaternion, ned_quaternion, ned_to_enu,
                               ned_yaw_pitch, ned_yaw_to_enu)
-from plugins.airsim import protocol as P
-from plugins.airsim.rpc import MsgpackRpcClient, RpcConnectionError, RpcProtocolError, RpcRemoteError, RpcTimeout
+from avos_plugins.airsim import protocol as P
+from avos_plugins.airsim.rpc import MsgpackRpcClient, RpcConnectionError, RpcProtocolError, RpcRemoteError, RpcTimeout
 
 RNG = np.random.default_rng(3)
 

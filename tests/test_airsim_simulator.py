@@ -13,7 +13,7 @@ from avos_core.config import validate
 from avos_core.errors import AvosError
 from avos_core.tasks import load_task_file
 from avos_core.types import Action, normalize_yaw
-from plugins.airsim import protocol as P
+from avos_plugins.airsim import protocol as P
 
 ROOT_CONF = "conf/simulator/airsim.yaml"
 

@@ -16,10 +16,10 @@ from test_core_errors import one_line_error
 from avos_core import plugins
 from avos_core.errors import AvosError
 from avos_core.queries import Query
-from plugins.prpsearcher.queries import Advice, PlanningQuery
+from avos_plugins.prpsearcher.queries import Advice, PlanningQuery
 from avos_core.tasks import filter_tasks, load_task_file, validate_task_file
 from avos_core.types import Action
-from plugins.cityavos import DATA_DIR
+from avos_plugins.cityavos import DATA_DIR
 
 INF, NAN = float("inf"), float("nan")
 
@@ -57,7 +57,7 @@ def cityavos_dir(tmp_path: Path, mutate=None, tasks=None, name: str = "data") ->
 
 
 def dataset_validate(*args: str) -> subprocess.CompletedProcess:
-    code = "import sys; from plugins.citysim.benchmark.cli import main; main(sys.argv[1:])"
+    code = "import sys; from avos_plugins.citysim.benchmark.cli import main; main(sys.argv[1:])"
     return subprocess.run([sys.executable, "-c", code, "validate", *args], cwd=ROOT, capture_output=True, text=True,
                           timeout=120)
 
@@ -170,7 +170,7 @@ def test_planning_fallback_is_the_advice_never_stop():
 def test_stop_is_no_default_fallback():
     import yaml
 
-    from plugins.prpsearcher.planner import PlannerConfig
+    from avos_plugins.prpsearcher.planner import PlannerConfig
 
     assert PlannerConfig().fallback == "exploitation"
     assert yaml.safe_load((ROOT / "plugins/prpsearcher/conf/agent/prpsearcher.yaml").read_text())["planner"]["fallback"] == "exploitation"
@@ -206,7 +206,7 @@ def _boxes_episode(tmp_path, monkeypatch, agent="prpsearcher"):
 
 @pytest.mark.parametrize("agent", ["prpsearcher", "stmr"])
 def test_offline_llm_never_falls_back(tmp_path, monkeypatch, agent):
-    import plugins.baselines  # noqa: F401  (its queries must be subclasses by now)
+    import avos_plugins.baselines  # noqa: F401  (its queries must be subclasses by now)
 
     calls = []
 
@@ -223,7 +223,7 @@ def test_offline_llm_never_falls_back(tmp_path, monkeypatch, agent):
 
 def test_failing_llm_does_not_stop_prpsearcher(tmp_path, monkeypatch):
     """Every answer a fallback, as under an endpoint whose replies never parse: the UAV keeps flying."""
-    from plugins.offline_llm import OfflineLLM
+    from avos_plugins.offline_llm import OfflineLLM
 
     def failing(self, query, counters):
         counters["llm_fallbacks"] += 1
@@ -239,7 +239,7 @@ def test_failing_llm_does_not_stop_prpsearcher(tmp_path, monkeypatch):
 def test_an_episode_decided_mostly_by_fallbacks_is_an_error(tmp_path, monkeypatch):
     """A failing endpoint must not pass for a weak method: over runner.max_fallback_share the
     episode is an error (re-run by retry_errors), not a scored failure."""
-    from plugins.offline_llm import OfflineLLM
+    from avos_plugins.offline_llm import OfflineLLM
 
     def failing(self, query, counters):
         counters["llm_calls"] += 1

@@ -14,12 +14,12 @@ from baseline_fakes import BoxesSegmenter, FakeKit, FakeLLM  # noqa: E402
 
 from avos_core.config import RunnerConfig, build  # noqa: E402
 from avos_core.interfaces import Agent  # noqa: E402
-from plugins.baselines.frontiers import Frontier  # noqa: E402
+from avos_plugins.baselines.frontiers import Frontier  # noqa: E402
 from avos_core.runner import run_episode  # noqa: E402
 from avos_core.tasks import load_task_file  # noqa: E402
 from avos_core.types import Action  # noqa: E402
 
-import plugins.baselines  # noqa: E402,F401
+import avos_plugins.baselines  # noqa: E402,F401
 
 CONF = Path(__file__).resolve().parent.parent / "plugins" / "baselines" / "conf" / "agent"
 AGENTS = ["fbe", "fbe_paper", "l3mvn", "wmnav", "stmr", "vlfm"]

@@ -1,9 +1,9 @@
-"""Frontiers, the action lattice and value maps (plugins.baselines.frontiers / value)."""
+"""Frontiers, the action lattice and value maps (avos_plugins.baselines.frontiers / value)."""
 import numpy as np
 import pytest
 
-from plugins.baselines.frontiers import ActionLattice, cluster_frontiers, frontier_mask
-from plugins.baselines.value import ValueMap, reduce_per_cell, view_confidence
+from avos_plugins.baselines.frontiers import ActionLattice, cluster_frontiers, frontier_mask
+from avos_plugins.baselines.value import ValueMap, reduce_per_cell, view_confidence
 from avos_core.types import Action, Intrinsics, Pose, SceneInfo
 
 

@@ -10,7 +10,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "support"))
 
 from baseline_fakes import FakeKit  # noqa: E402
 
-from plugins.baselines.queries import (QUERY_KINDS, DirectionScoreQuery, FrontierScoreQuery,  # noqa: E402
+from avos_plugins.baselines.queries import (QUERY_KINDS, DirectionScoreQuery, FrontierScoreQuery,  # noqa: E402
                                         MatrixActionQuery, ViewValueQuery, WMNavPlanQuery)
 from avos_core.queries import ParseError  # noqa: E402
 from avos_core.types import Action  # noqa: E402

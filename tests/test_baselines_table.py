@@ -6,7 +6,7 @@ import math
 import pytest
 
 from avos_core import sweep
-from plugins.baselines import table
+from avos_plugins.baselines import table
 
 
 def metrics(agent, sr):

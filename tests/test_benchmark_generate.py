@@ -11,14 +11,14 @@ import pytest
 from avos_core.errors import AvosError
 from avos_core.tasks import load_task_file, validate_task_file
 from avos_core.types import Pose
-from plugins.citysim.benchmark import dataset as D
-from plugins.citysim.benchmark import describe
-from plugins.citysim.benchmark.generate import CityContext, default_params, generate
-from plugins.citysim.benchmark.lattice import path_actions, shortest_path
-from plugins.citysim.benchmark.plan import TaskSpec
-from plugins.citysim.benchmark.visibility import VisibleCounter
-from plugins.citysim.render import Renderer
-from plugins.citysim.sim import CitySim, CitySimConfig
+from avos_plugins.citysim.benchmark import dataset as D
+from avos_plugins.citysim.benchmark import describe
+from avos_plugins.citysim.benchmark.generate import CityContext, default_params, generate
+from avos_plugins.citysim.benchmark.lattice import path_actions, shortest_path
+from avos_plugins.citysim.benchmark.plan import TaskSpec
+from avos_plugins.citysim.benchmark.visibility import VisibleCounter
+from avos_plugins.citysim.render import Renderer
+from avos_plugins.citysim.sim import CitySim, CitySimConfig
 
 # Scene 1 is the smallest and fastest city: 9 easy tasks of a 48-task plan.
 CFG = dict(size=48, subset=False, seed=0, scenes=["1"], workers=1, progress=False)
@@ -74,7 +74,7 @@ def test_task_file_loads_with_the_avos_fields(cached_file, tasks):
 
 
 def test_the_cache_is_reused_and_holds_the_subset(cache, cached_file, monkeypatch):
-    import plugins.citysim.benchmark.generate as G
+    import avos_plugins.citysim.benchmark.generate as G
 
     def boom(**kw):
         raise AssertionError("generated again although the cache holds it")

@@ -4,7 +4,7 @@ import pytest
 
 from avos_nav.motion import apply_action
 from avos_core.types import Action, Pose, SceneInfo
-from plugins.citysim.benchmark.lattice import Lattice, count_actions, path_actions, shortest_path
+from avos_plugins.citysim.benchmark.lattice import Lattice, count_actions, path_actions, shortest_path
 
 SCENE = SceneInfo("t", -20, 20, -20, 20, 0, 10, step_x=10, step_z=5)
 

@@ -5,9 +5,9 @@ import pytest
 
 from avos_core.errors import AvosError
 from avos_core.tasks import PAPER_CATEGORY_COUNTS
-from plugins.citysim.benchmark.plan import (PAPER_DIFFICULTY_COUNTS, SMALL_SCENE_M2, city_counts, fallbacks,
+from avos_plugins.citysim.benchmark.plan import (PAPER_DIFFICULTY_COUNTS, SMALL_SCENE_M2, city_counts, fallbacks,
                                             joint_counts, plan, scaled_counts, stratified_subset)
-from plugins.citysim.scenes import SCENES
+from avos_plugins.citysim.scenes import SCENES
 
 
 @pytest.fixture(scope="module")

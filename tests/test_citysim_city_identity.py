@@ -12,7 +12,7 @@ import hashlib
 import numpy as np
 import pytest
 
-from plugins.citysim.builder import build_city
+from avos_plugins.citysim.builder import build_city
 
 SCENES = ("1", "2", "3", "4", "5", "6")
 SEEDS = (0, 7)

@@ -15,11 +15,11 @@ import pytest
 from avos_core.config import build
 from avos_core.errors import AvosError
 from avos_core.types import Intrinsics, Pose, Task
-from plugins.citysim import city as C
-from plugins.citysim import raster
-from plugins.citysim import render as R
-from plugins.citysim.builder import CityBuilder, build_city
-from plugins.citysim.scenes import SCENES, scene_info, scene_spec
+from avos_plugins.citysim import city as C
+from avos_plugins.citysim import raster
+from avos_plugins.citysim import render as R
+from avos_plugins.citysim.builder import CityBuilder, build_city
+from avos_plugins.citysim.scenes import SCENES, scene_info, scene_spec
 
 WHY = raster.unavailable()
 needs_gl = pytest.mark.skipif(WHY is not None, reason=f"no OpenGL context here: {WHY}")

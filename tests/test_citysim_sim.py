@@ -4,14 +4,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import plugins.citysim.sim as sim_mod
+import avos_plugins.citysim.sim as sim_mod
 from avos_core.config import build
 from avos_core.errors import AvosError
 from avos_core.types import Action, Pose, Task
-from plugins.citysim import city as C
-from plugins.citysim.builder import CityBuilder, build_city
-from plugins.citysim.city import VOCABULARY
-from plugins.citysim.scenes import scene_info, scene_spec
+from avos_plugins.citysim import city as C
+from avos_plugins.citysim.builder import CityBuilder, build_city
+from avos_plugins.citysim.city import VOCABULARY
+from avos_plugins.citysim.scenes import scene_info, scene_spec
 
 
 def make_sim(**cfg):

@@ -6,11 +6,11 @@ import pytest
 
 from avos_nav.geometry import backproject
 from avos_core.types import Intrinsics, Pose
-from plugins.citysim import city as C
-from plugins.citysim.builder import CityBuilder, build_city
-from plugins.citysim.city import VOCABULARY
-from plugins.citysim.render import MAX_DEPTH, Renderer, target_image
-from plugins.citysim.scenes import SCENES, scene_info, scene_spec
+from avos_plugins.citysim import city as C
+from avos_plugins.citysim.builder import CityBuilder, build_city
+from avos_plugins.citysim.city import VOCABULARY
+from avos_plugins.citysim.render import MAX_DEPTH, Renderer, target_image
+from avos_plugins.citysim.scenes import SCENES, scene_info, scene_spec
 
 SMALL = Intrinsics().scaled(160, 120)
 
@@ -127,7 +127,7 @@ def test_target_image_shows_the_object_up_close():
     shop = next(o for o in city.objects_of("signboard") if o.attrs["in_bounds"])
     img = target_image(city, shop.id, 320, 240)
     assert img.shape == (240, 320, 3)
-    from plugins.citysim.render import close_up_pose
+    from avos_plugins.citysim.render import close_up_pose
 
     pose = close_up_pose(city, shop.id)
     n = Renderer(city, Intrinsics().scaled(320, 240)).count_visible(pose, shop.id)
@@ -148,7 +148,7 @@ def test_count_visible_matches_the_full_instance_image():
 
 def test_look_command_writes_pngs_and_names_bad_input(tmp_path, capsys):
     from avos_core.images import read_rgb
-    from plugins.citysim.__main__ import main
+    from avos_plugins.citysim.__main__ import main
 
     assert main(["render", "--scene", "1", "--pose", "0,0,15,45,-40", "--width", "64", "--height", "48",
                  "--out", str(tmp_path)]) == 0

@@ -106,8 +106,8 @@ def test_every_built_in_component_passes_its_checks_with_its_defaults():
 
 
 def test_a_component_built_directly_runs_the_same_checks():
-    from plugins.baselines.fbe import FBEPaperConfig, FBEPaperPlanner
-    from plugins.gt_segmenter import GtConfig, GtSegmenter
+    from avos_plugins.baselines.fbe import FBEPaperConfig, FBEPaperPlanner
+    from avos_plugins.gt_segmenter import GtConfig, GtSegmenter
 
     with pytest.raises(InvalidConfig, match=r"^invalid config segmenter.miss_far=1.5: a probability; valid: 0..1$"):
         GtSegmenter(GtConfig(miss_far=1.5))

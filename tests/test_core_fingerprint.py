@@ -4,7 +4,7 @@ from hydra.core.global_hydra import GlobalHydra
 
 from avos_core import config, plugins
 from avos_core.cli import CONF_DIR
-from plugins.offline_llm import OfflineConfig
+from avos_plugins.offline_llm import OfflineConfig
 
 
 def _fp(*overrides: str):

@@ -113,13 +113,13 @@ def _from(path: Path, *layers: str) -> list[str]:
 
 def test_the_core_imports_neither_the_library_nor_plugins():
     for path in (ROOT / "avos_core").rglob("*.py"):
-        bad = _from(path, "plugins", "avos_nav")
+        bad = _from(path, "avos_plugins", "avos_nav")
         assert not bad, f"{path.relative_to(ROOT)} imports {bad}: avos_core depends on nothing above it"
 
 
 def test_the_navigation_library_imports_only_the_core():
     for path in (ROOT / "avos_nav").rglob("*.py"):
-        bad = _from(path, "plugins")
+        bad = _from(path, "avos_plugins")
         assert not bad, f"{path.relative_to(ROOT)} imports {bad}: avos_nav may use avos_core, never a plugin"
 
 
@@ -127,5 +127,5 @@ def test_plugins_import_only_the_core_and_themselves():
     for pkg in sorted(p for p in (ROOT / "plugins").iterdir() if (p / "__init__.py").exists()):
         for path in pkg.rglob("*.py"):
             others = [m for m in _imports(path)
-                      if m.startswith("plugins.") and m.split(".")[1] != pkg.name]
+                      if m.startswith("avos_plugins.") and m.split(".")[1] != pkg.name]
             assert not others, f"{path.relative_to(ROOT)} imports another plugin's modules: {others}"

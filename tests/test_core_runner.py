@@ -124,7 +124,7 @@ def test_sample_keeps_the_difficulty_mix_and_is_seeded(boxes_tasks, tmp_path):
     from avos_core.errors import AvosError
     from avos_core.tasks import filter_tasks
     from avos_core.types import Pose, Task
-    from plugins.citysim.scenes import scene_info
+    from avos_plugins.citysim.scenes import scene_info
 
     mix = ["easy"] * 55 + ["medium"] * 30 + ["hard"] * 15
     tasks = [Task(str(i), scene_info("1"), d, "", "a thing", (0.0, 0.0, 0.0), Pose(0, 0, 0, 0, 0))

@@ -52,7 +52,7 @@ def builtin_components() -> list[tuple[str, str, type]]:
     for kind in KINDS:
         for name in plugins.names(kind):
             cls = plugins.get(kind, name)
-            if cls.__module__.startswith("plugins."):
+            if cls.__module__.startswith("avos_plugins."):
                 out.append((kind, name, cls))
     return out
 

@@ -38,11 +38,11 @@ from avos_core.interfaces import Agent, Perceiver, Planner, Reasoner, Segmenter,
 from avos_core.runner import Worker, run_episode
 from avos_core.types import Action, Decision, Intrinsics, Observation, Pose, Segmentation, Task, TaskView
 from conftest import read_jsonl, run_avos
-from plugins.citysim import sim as simmod
-from plugins.citysim.builder import build_city
-from plugins.citysim.city import VOCABULARY
-from plugins.citysim.render import Renderer, target_image
-from plugins.citysim.scenes import scene_info
+from avos_plugins.citysim import sim as simmod
+from avos_plugins.citysim.builder import build_city
+from avos_plugins.citysim.city import VOCABULARY
+from avos_plugins.citysim.render import Renderer, target_image
+from avos_plugins.citysim.scenes import scene_info
 
 ROOT = Path(__file__).resolve().parent.parent
 # agent=human waits for a person at each step: tests/test_web.py flies it through its page

@@ -17,7 +17,7 @@ from avos_core import plugins
 from avos_core.config import InvalidConfig, build
 from avos_core.errors import AvosError
 from avos_core.types import Pose, Task
-from plugins.grounded_sam.boxes import iou, label_boxes, nms, text_passes, token_owners
+from avos_plugins.grounded_sam.boxes import iou, label_boxes, nms, text_passes, token_owners
 
 from conftest import read_jsonl, run_avos
 
@@ -93,7 +93,7 @@ def tiny(tmp_path_factory) -> tuple[Path, Path]:
 
 @pytest.fixture(scope="module")
 def frame():
-    from plugins.citysim.scenes import scene_info
+    from avos_plugins.citysim.scenes import scene_info
 
     plugins.load_plugins()
     sim = build("simulator", {"name": "citysim", "width": 160, "height": 120}, "simulator")
@@ -192,7 +192,7 @@ def test_sam_batching_does_not_change_the_masks(loose, frame):
 
 
 def test_prompts_longer_than_the_text_budget_run_in_several_passes(tmp_path, frame):
-    from plugins.grounded_sam.models import GroundedSam
+    from avos_plugins.grounded_sam.models import GroundedSam
 
     tiny16 = build_tiny(tmp_path, max_text_len=16)
     s = seg(tiny16, max_boxes=30, nms_iou=1.0)
@@ -209,7 +209,7 @@ def test_prompts_longer_than_the_text_budget_run_in_several_passes(tmp_path, fra
 def test_device_and_dtype_selection(tiny, loose, frame):
     import torch
 
-    from plugins.grounded_sam.models import resolve_device, resolve_dtype
+    from avos_plugins.grounded_sam.models import resolve_device, resolve_dtype
 
     assert resolve_device("auto", True) == "cuda" and resolve_device("auto", False) == "cpu"
     assert resolve_device("cpu", True) == "cpu"

@@ -158,7 +158,7 @@ def test_429_retry_after_is_honoured(prompts, tmp_path, monkeypatch):
 
 
 def test_unreachable_after_retries_raises_and_refusals_are_not_retried(prompts, tmp_path, monkeypatch):
-    from plugins.litellm_llm.client import LLMRequestError, LLMUnavailable
+    from avos_plugins.litellm_llm.client import LLMRequestError, LLMUnavailable
 
     with word_server(faults=["500"] * 10) as srv:
         llm = make(srv, prompts, tmp_path, monkeypatch, max_retries=2)
@@ -229,7 +229,7 @@ def test_cache_on_replay_off(prompts, tmp_path, monkeypatch):
         assert len(files) == 2 and all(KEY not in f.read_text() and "base64" not in f.read_text() for f in files)
         replay = make(srv, prompts, tmp_path, monkeypatch, cache="replay")
         assert replay.ask(EchoQuery("beta", img), Counter()) == "beta"
-        from plugins.litellm_llm.client import CacheMiss
+        from avos_plugins.litellm_llm.client import CacheMiss
 
         with pytest.raises(CacheMiss, match="replay"):
             replay.ask(EchoQuery("gamma", img), Counter())
@@ -303,7 +303,7 @@ def test_server_without_key_never_gets_the_openai_key(prompts, tmp_path, monkeyp
 def test_retry_after_formats():
     import email.utils
 
-    from plugins.litellm_llm.client import _retry_after
+    from avos_plugins.litellm_llm.client import _retry_after
 
     def exc(headers):
         return type("E", (Exception,), {"response": type("R", (), {"headers": headers})()})()

@@ -165,7 +165,7 @@ def test_mllm_sweep_refuses_without_keys_and_names_them(tmp_path):
 
 
 def test_key_check_names_only_the_missing_variables(monkeypatch):
-    from plugins.litellm_llm.sweep import _options, missing_keys
+    from avos_plugins.litellm_llm.sweep import _options, missing_keys
 
     for v in KEY_VARS:
         monkeypatch.delenv(v, raising=False)

@@ -12,8 +12,8 @@ from avos_testkit import BoxesConfig, BoxesSim  # noqa: E402
 from avos_core.errors import AvosError  # noqa: E402
 from avos_nav.maps import (FREE, OCCUPIED, UNKNOWN, OccupancyMap, SemanticMap, VoxelGrid, render_depth,  # noqa: E402
                            visible_in_depth, visible_in_observation)
-from plugins.prpsearcher.cognitive import CognitiveMap  # noqa: E402
-from plugins.prpsearcher.uncertainty import UncertaintyMap  # noqa: E402
+from avos_plugins.prpsearcher.cognitive import CognitiveMap  # noqa: E402
+from avos_plugins.prpsearcher.uncertainty import UncertaintyMap  # noqa: E402
 from avos_core.types import Pose, SceneInfo, Task  # noqa: E402
 
 SCENE = SceneInfo("b1", -50, 50, -50, 50, 1, 30, step_x=10, step_z=5)

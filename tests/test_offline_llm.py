@@ -9,10 +9,10 @@ import pytest
 from avos_core.errors import AvosError
 from avos_core.queries import Candidate, Query, TargetIdentificationQuery
 from avos_nav.queries import RelatedSemanticsQuery
-from plugins.prpsearcher.queries import Advice, AttractionQuery, PlanningQuery
+from avos_plugins.prpsearcher.queries import Advice, AttractionQuery, PlanningQuery
 from avos_core.types import Action
-from plugins.offline_llm import OfflineConfig, OfflineLLM
-from plugins.offline_llm import commonsense as CS
+from avos_plugins.offline_llm import OfflineConfig, OfflineLLM
+from avos_plugins.offline_llm import commonsense as CS
 
 
 def scene_with(colour, box=(40, 30, 80, 70), size=(120, 160)):

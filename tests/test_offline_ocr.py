@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from avos_core.queries import Candidate
-from plugins.offline_llm import OfflineConfig, OfflineLLM
-from plugins.offline_llm.ocr import TextReader, name_match, squash
-from plugins.offline_llm.text import context_names, own_name
+from avos_plugins.offline_llm import OfflineConfig, OfflineLLM
+from avos_plugins.offline_llm.ocr import TextReader, name_match, squash
+from avos_plugins.offline_llm.text import context_names, own_name
 
 
 def sign(text: str, w: int = 360, h: int = 70, bg=(40, 40, 160), fg=(255, 255, 255)) -> np.ndarray:

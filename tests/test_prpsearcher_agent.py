@@ -13,7 +13,7 @@ from avos_core.errors import AvosError
 from avos_core.runner import Worker, run_episode
 from avos_core.tasks import load_task_file
 from avos_core.types import Pose, Task
-from plugins.gt_segmenter import GtConfig, GtSegmenter
+from avos_plugins.gt_segmenter import GtConfig, GtSegmenter
 
 SCENE = avos_testkit.SceneInfo("b1", -50, 50, -50, 50, 1, 30, step_x=10, step_z=5)
 

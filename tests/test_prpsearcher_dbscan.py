@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from sklearn.cluster import DBSCAN
 
-from plugins.prpsearcher.planner import dbscan_lattice
+from avos_plugins.prpsearcher.planner import dbscan_lattice
 
 
 @pytest.mark.parametrize("seed", range(40))

@@ -7,7 +7,7 @@ import pytest
 
 from avos_core.queries import Candidate, ParseError, TargetIdentificationQuery, find_action
 from avos_nav.queries import RelatedSemanticsQuery
-from plugins.prpsearcher.queries import Advice, AttractionQuery, PlanningQuery
+from avos_plugins.prpsearcher.queries import Advice, AttractionQuery, PlanningQuery
 from avos_core.cli import config_dirs
 from avos_core.types import Action
 

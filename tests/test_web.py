@@ -18,8 +18,8 @@ from fastapi.testclient import TestClient
 from avos_core import plugins, runner
 from avos_core.cli import _compose
 from avos_core.config import InvalidConfig, build, validate
-from plugins.web import human
-from plugins.web.server import Server, create_app
+from avos_plugins.web import human
+from avos_plugins.web.server import Server, create_app
 
 FLY = ["agent=human", "dataset=citysim_mini", "runner.step_limit=4", "~llm", "~segmenter", "runner.progress=false",
        "+agent.planner.port=0", "+agent.planner.linger_s=0"]
@@ -284,7 +284,7 @@ def test_a_host_other_than_loopback_is_warned_about(capfd):
 
 
 def test_the_main_tables_human_row_comes_from_human_runs(flown, tmp_path, monkeypatch):
-    from plugins.baselines import table
+    from avos_plugins.baselines import table
 
     human_dir, _, _ = flown
     monkeypatch.chdir(tmp_path)

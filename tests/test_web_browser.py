@@ -50,7 +50,7 @@ def not_blank(png: bytes) -> None:
 
 
 def test_a_person_flies_a_citysim_episode_by_key_presses(browser, tmp_path):
-    from plugins.web import human
+    from avos_plugins.web import human
 
     plugins.load_plugins()
     run_dir = tmp_path / "fly"
@@ -87,7 +87,7 @@ def test_a_person_flies_a_citysim_episode_by_key_presses(browser, tmp_path):
 
 
 def test_a_recorded_run_is_opened_and_played(browser, tmp_path):
-    from plugins.web.server import Server, create_app
+    from avos_plugins.web.server import Server, create_app
 
     plugins.load_plugins()
     root = tmp_path / "outputs"

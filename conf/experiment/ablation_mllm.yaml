@@ -14,4 +14,4 @@ hydra:
       llm: gpt4o,qwen_vl_max,glm_4v_plus
   callbacks:
     llm_keys:
-      _target_: plugins.litellm_llm.sweep.RequireKeys
+      _target_: avos_plugins.litellm_llm.sweep.RequireKeys

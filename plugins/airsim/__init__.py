@@ -1,7 +1,7 @@
 """AirSim / EmbodiedCity simulator adapter: the paper's own simulator, reached over msgpack-rpc."""
 from avos_core.hookspecs import hookimpl
 
-from plugins.airsim.simulator import AirSimConfig, AirSimError, AirSimSimulator
+from avos_plugins.airsim.simulator import AirSimConfig, AirSimError, AirSimSimulator
 
 __all__ = ["AirSimConfig", "AirSimError", "AirSimSimulator"]
 

@@ -30,8 +30,8 @@ from avos_core.interfaces import Simulator
 from avos_nav.motion import apply_action
 from avos_core.types import Action, Intrinsics, Observation, Pose, SceneInfo, StepOutcome, Task, normalize_yaw
 
-from plugins.airsim import protocol as P
-from plugins.airsim.rpc import MsgpackRpcClient, RpcConnectionError, RpcError, RpcTimeout
+from avos_plugins.airsim import protocol as P
+from avos_plugins.airsim.rpc import MsgpackRpcClient, RpcConnectionError, RpcError, RpcTimeout
 
 log = logging.getLogger("avos.airsim")
 

@@ -5,12 +5,12 @@ grid) and stop through the target-identification query; see docs/baselines.md.
 """
 from avos_core.hookspecs import hookimpl
 
-from plugins.baselines.common import MappingPerceiver
-from plugins.baselines.fbe import FBEPaperPlanner, FBEPlanner
-from plugins.baselines.l3mvn import L3MVNPlanner
-from plugins.baselines.stmr import STMRPlanner
-from plugins.baselines.vlfm import VLFMPlanner, VLFMValueReasoner
-from plugins.baselines.wmnav import CuriosityReasoner, WMNavPlanner
+from avos_plugins.baselines.common import MappingPerceiver
+from avos_plugins.baselines.fbe import FBEPaperPlanner, FBEPlanner
+from avos_plugins.baselines.l3mvn import L3MVNPlanner
+from avos_plugins.baselines.stmr import STMRPlanner
+from avos_plugins.baselines.vlfm import VLFMPlanner, VLFMValueReasoner
+from avos_plugins.baselines.wmnav import CuriosityReasoner, WMNavPlanner
 
 
 @hookimpl
@@ -32,7 +32,7 @@ def register_planners(register):
 
 @hookimpl
 def summarize_sweep(sweep_dir, runs):
-    from plugins.baselines import table
+    from avos_plugins.baselines import table
 
     if table.is_main_table(runs):
         out = table.write(sweep_dir, runs)
@@ -41,4 +41,4 @@ def summarize_sweep(sweep_dir, runs):
 
 @hookimpl
 def config_search_path():
-    return "pkg://plugins.baselines.conf"  # this method's agent configs, prompts and experiments
+    return "pkg://avos_plugins.baselines.conf"  # this method's agent configs, prompts and experiments

@@ -14,12 +14,12 @@ import numpy as np
 from avos_core.config import InvalidConfig, one_of
 from avos_core.errors import AvosError
 from avos_core.interfaces import Memory, Perceiver, Planner
-from plugins.baselines.frontiers import ActionLattice, Frontier, cluster_frontiers, frontier_mask
+from avos_plugins.baselines.frontiers import ActionLattice, Frontier, cluster_frontiers, frontier_mask
 from avos_nav.motion import in_bounds_moves, predict
 from avos_core.types import Action, Decision, Observation, TaskView
 
-from plugins.baselines.mapping import CoarseMap, semantic_prompts
-from plugins.baselines.identify import candidates_from, identify_target
+from avos_plugins.baselines.mapping import CoarseMap, semantic_prompts
+from avos_plugins.baselines.identify import candidates_from, identify_target
 
 
 @dataclass

@@ -10,8 +10,8 @@ from avos_core.config import InvalidConfig, one_of
 from avos_core.interfaces import Memory
 from avos_core.types import Action, Observation, TaskView
 
-from plugins.baselines.common import BaselinePlanner, FrontierConfig, FrontierPlanner, NavConfig, require_map
-from plugins.baselines.rng import episode_rng
+from avos_plugins.baselines.common import BaselinePlanner, FrontierConfig, FrontierPlanner, NavConfig, require_map
+from avos_plugins.baselines.rng import episode_rng
 
 
 class FBEPlanner(FrontierPlanner):

@@ -11,11 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from plugins.baselines.queries import FrontierScoreQuery
+from avos_plugins.baselines.queries import FrontierScoreQuery
 from avos_core.interfaces import Memory
 from avos_core.types import Observation
 
-from plugins.baselines.common import FrontierConfig, FrontierPlanner, require_map
+from avos_plugins.baselines.common import FrontierConfig, FrontierPlanner, require_map
 
 
 @dataclass

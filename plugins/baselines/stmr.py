@@ -8,13 +8,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plugins.baselines.queries import MatrixActionQuery
+from avos_plugins.baselines.queries import MatrixActionQuery
 from avos_core.config import InvalidConfig
 from avos_core.interfaces import Memory
 from avos_nav.motion import pose_key, predict
 from avos_core.types import Action, Observation, Pose
 
-from plugins.baselines.common import BaselinePlanner, NavConfig, require_map
+from avos_plugins.baselines.common import BaselinePlanner, NavConfig, require_map
 
 
 

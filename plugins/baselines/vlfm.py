@@ -6,12 +6,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plugins.baselines.queries import ViewValueQuery
+from avos_plugins.baselines.queries import ViewValueQuery
 from avos_core.interfaces import Memory, Reasoner
-from plugins.baselines.value import ValueMap, view_confidence
+from avos_plugins.baselines.value import ValueMap, view_confidence
 from avos_core.types import Observation, TaskView
 
-from plugins.baselines.common import FrontierConfig, FrontierPlanner, require_map
+from avos_plugins.baselines.common import FrontierConfig, FrontierPlanner, require_map
 
 
 @dataclass

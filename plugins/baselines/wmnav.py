@@ -9,15 +9,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plugins.baselines.queries import DirectionScoreQuery, WMNavPlanQuery
+from avos_plugins.baselines.queries import DirectionScoreQuery, WMNavPlanQuery
 from avos_core.config import one_of
 from avos_core.errors import AvosError
 from avos_core.interfaces import Memory, Reasoner
-from plugins.baselines.value import ValueMap
+from avos_plugins.baselines.value import ValueMap
 from avos_core.types import Action, Decision, Observation, TaskView
 
-from plugins.baselines.common import BaselinePlanner, NavConfig, require_map
-from plugins.baselines.identify import identify_target
+from avos_plugins.baselines.common import BaselinePlanner, NavConfig, require_map
+from avos_plugins.baselines.identify import identify_target
 
 COLUMN_NAMES = {1: ["ahead"], 2: ["ahead-left", "ahead-right"], 3: ["ahead-left", "ahead", "ahead-right"],
                 4: ["far left", "ahead-left", "ahead-right", "far right"],

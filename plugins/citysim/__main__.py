@@ -1,4 +1,4 @@
-"""Look at citysim: `python -m plugins.citysim views|render|target|objects ...` (see --help).
+"""Look at citysim: `python -m avos_plugins.citysim views|render|target|objects ...` (see --help).
 
 views   PNGs of every scene (or --scene) from several altitudes, plus RGB / semantic / depth strips
 render  one frame at --pose x,y,z,yaw,pitch (ENU metres and degrees)
@@ -32,12 +32,12 @@ def _palette(n: int) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> int:
     from avos_core.types import Intrinsics, Pose
-    from plugins.citysim.builder import build_city
-    from plugins.citysim.city import VOCABULARY
-    from plugins.citysim.render import Renderer, target_image
-    from plugins.citysim.scenes import SCENES
+    from avos_plugins.citysim.builder import build_city
+    from avos_plugins.citysim.city import VOCABULARY
+    from avos_plugins.citysim.render import Renderer, target_image
+    from avos_plugins.citysim.scenes import SCENES
 
-    ap = argparse.ArgumentParser(prog="python -m plugins.citysim", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m avos_plugins.citysim", description=__doc__.splitlines()[0])
     ap.add_argument("command", choices=["views", "render", "target", "objects"])
     ap.add_argument("--scene", default=None, help=f"scene id ({', '.join(SCENES)}); views: all when omitted")
     ap.add_argument("--seed", type=int, default=0)
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
             _write(out / f"scene{a.scene}_{a.pose.replace(',', '_')}.png", rgb)
         elif a.command == "target":
             if not a.scene or a.id is None:
-                raise AvosError("target needs --scene and --id (ids: python -m plugins.citysim objects --scene N)")
+                raise AvosError("target needs --scene and --id (ids: python -m avos_plugins.citysim objects --scene N)")
             city = build_city(a.scene, a.seed)
             _write(out / f"scene{a.scene}_target{a.id}.png", target_image(city, city.object(a.id).id, a.width, a.height))
         else:

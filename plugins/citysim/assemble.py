@@ -10,10 +10,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from plugins.citysim.city import CATEGORY_OF, GROUND_Z, City, CityObject
+from avos_plugins.citysim.city import CATEGORY_OF, GROUND_Z, City, CityObject
 
 if TYPE_CHECKING:
-    from plugins.citysim.builder import CityBuilder
+    from avos_plugins.citysim.builder import CityBuilder
 
 # Classes worth naming as context ("near the parking lot") in `attrs["near"]`.
 NOTABLE = ("parking lot", "lawn", "building", "shop", "billboard", "bus station", "garbage station",

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Optional
 
-from plugins.citysim import buildings, furniture, signs, vehicles
-from plugins.citysim.city import CLS, SIDEWALK_Z
+from avos_plugins.citysim import buildings, furniture, signs, vehicles
+from avos_plugins.citysim.city import CLS, SIDEWALK_Z
 
 if TYPE_CHECKING:
-    from plugins.citysim.builder import CityBuilder
+    from avos_plugins.citysim.builder import CityBuilder
 
 
 def block(g: CityBuilder, b, kind: str) -> None:

@@ -19,12 +19,12 @@ from typing import Any, Optional
 
 import numpy as np
 
-from plugins.citysim import layout
-from plugins.citysim import textures as T
-from plugins.citysim.assemble import assemble
-from plugins.citysim.city import City, CityObject
-from plugins.citysim.mesh import MeshBuilder
-from plugins.citysim.scenes import SceneSpec, scene_spec
+from avos_plugins.citysim import layout
+from avos_plugins.citysim import textures as T
+from avos_plugins.citysim.assemble import assemble
+from avos_plugins.citysim.city import City, CityObject
+from avos_plugins.citysim.mesh import MeshBuilder
+from avos_plugins.citysim.scenes import SceneSpec, scene_spec
 
 
 def _rng_for(scene_id: str, seed: int) -> np.random.Generator:
@@ -97,7 +97,7 @@ class CityBuilder:
         return seq[int(self.rng.integers(len(seq)))]
 
     def generate(self) -> None:
-        """Lay out the procedural city of the spec (see `plugins.citysim.layout`)."""
+        """Lay out the procedural city of the spec (see `avos_plugins.citysim.layout`)."""
         layout.generate(self)
 
     def finish(self) -> City:

@@ -11,13 +11,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from plugins.citysim import textures as T
-from plugins.citysim.catalog import (BILLBOARD_TITLES, BLADE_WORDS, CHAINS, GLASS, NAME_WORDS, POSTER_TITLES,
+from avos_plugins.citysim import textures as T
+from avos_plugins.citysim.catalog import (BILLBOARD_TITLES, BLADE_WORDS, CHAINS, GLASS, NAME_WORDS, POSTER_TITLES,
                                      SHOP_TYPES, SIGN_COLORS, TOWER_NAMES, WALLS)
-from plugins.citysim.city import CLS, SIDEWALK_Z
+from avos_plugins.citysim.city import CLS, SIDEWALK_Z
 
 if TYPE_CHECKING:
-    from plugins.citysim.builder import CityBuilder
+    from avos_plugins.citysim.builder import CityBuilder
 
 
 def shop_name(g: CityBuilder) -> tuple[str, str]:

@@ -2,8 +2,8 @@
 
 `City` is what the renderers, the simulator and the benchmark generator read; `CityObject` is one
 object with an instance id and a class of `VOCABULARY`. All geometry is one triangle soup (see
-`plugins.citysim.mesh`) that the renderers and the move checks share. Cities are made by
-`plugins.citysim.builder` (`build_city(scene_id, seed)`); nothing here depends on how.
+`avos_plugins.citysim.mesh`) that the renderers and the move checks share. Cities are made by
+`avos_plugins.citysim.builder` (`build_city(scene_id, seed)`); nothing here depends on how.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from typing import Any, Optional
 import numpy as np
 
 from avos_core.types import SceneInfo
-from plugins.citysim.scenes import SceneSpec
+from avos_plugins.citysim.scenes import SceneSpec
 
 VOCABULARY: tuple[str, ...] = (
     "road", "sidewalk", "parking lot", "lawn", "building", "shop", "signboard", "billboard", "poster", "sign",

@@ -11,13 +11,13 @@ from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
-from plugins.citysim import signs
-from plugins.citysim import textures as T
-from plugins.citysim.catalog import POSTER_TITLES
-from plugins.citysim.city import CLS, SIDEWALK_Z
+from avos_plugins.citysim import signs
+from avos_plugins.citysim import textures as T
+from avos_plugins.citysim.catalog import POSTER_TITLES
+from avos_plugins.citysim.city import CLS, SIDEWALK_Z
 
 if TYPE_CHECKING:
-    from plugins.citysim.builder import CityBuilder
+    from avos_plugins.citysim.builder import CityBuilder
 
 
 def tree(g: CityBuilder, x: float, y: float, z: float, street: bool = False) -> int:

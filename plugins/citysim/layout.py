@@ -2,7 +2,7 @@
 kind each block is (buildings, parking or park), the road surfaces and the vehicles on them.
 
 This is the only module that sees the whole city at once; each block is then filled by
-`plugins.citysim.blocks` without knowing about the others.
+`avos_plugins.citysim.blocks` without knowing about the others.
 """
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from plugins.citysim import blocks, vehicles
-from plugins.citysim.city import CLS
+from avos_plugins.citysim import blocks, vehicles
+from avos_plugins.citysim.city import CLS
 
 if TYPE_CHECKING:
-    from plugins.citysim.builder import CityBuilder
+    from avos_plugins.citysim.builder import CityBuilder
 
 
 @dataclass

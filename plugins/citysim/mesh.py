@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plugins.citysim.textures import Tex
+from avos_plugins.citysim.textures import Tex
 
 Z = np.array([0.0, 0.0, 1.0])
 EPS = 0.02  # texture pixels kept away from a non-repeating tile's edge

@@ -1,6 +1,6 @@
 """Rasterised rendering of a city with OpenGL (moderngl, headless EGL): the ray caster's frames, faster.
 
-`RasterRenderer` draws the same triangle soup as `plugins.citysim.render.Renderer` casts rays
+`RasterRenderer` draws the same triangle soup as `avos_plugins.citysim.render.Renderer` casts rays
 at, with the same camera (OpenCV frame, pinhole, pixel centres), the same textures sampled the
 same way (per-triangle affine map into the atlas, power-of-two tiles wrapped with bit masks,
 nearest texel), the same fixed-point sun shading, haze table, sky gradient and analytic ground
@@ -31,8 +31,8 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from avos_core.types import Intrinsics, Pose
-from plugins.citysim.city import GROUND_Z, City
-from plugins.citysim.render import (HAZE_FAR, HAZE_NEAR, HORIZON16, MAX_DEPTH, SKY_HORIZON, SKY_TOP, SUN, Renderer, tables)
+from avos_plugins.citysim.city import GROUND_Z, City
+from avos_plugins.citysim.render import (HAZE_FAR, HAZE_NEAR, HORIZON16, MAX_DEPTH, SKY_HORIZON, SKY_TOP, SUN, Renderer, tables)
 
 NEAR = 1e-3  # metres: the near plane; there is no far plane (reversed float depth, NEAR / z)
 SHADOW_RES = 4096  # shadow map side (texels) over the city's extent

@@ -17,7 +17,7 @@ from typing import Optional
 import numpy as np
 
 from avos_core.types import Intrinsics, Pose
-from plugins.citysim.city import CLS, GROUND_Z, City
+from avos_plugins.citysim.city import CLS, GROUND_Z, City
 
 MAX_DEPTH = 100.0
 SUN = np.array([math.cos(math.radians(50)) * math.cos(math.radians(-60)),
@@ -332,12 +332,12 @@ def target_image(city: City, object_id: int, width: int = 640, height: int = 480
     """A close-up RGB view of the object with some context around it (like the CityAVOS target images).
 
     The viewpoint search always ray-casts (small frames, only the box's pixels); `renderer`
-    ("raycast" or "raster", see `plugins.citysim.raster`) draws the image itself."""
+    ("raycast" or "raster", see `avos_plugins.citysim.raster`) draws the image itself."""
     pose = close_up_pose(city, object_id)
     if renderer == "raycast":
         r = Renderer(city, Intrinsics().scaled(width, height), shadows=shadows)
     else:
-        from plugins.citysim.raster import make_renderer
+        from avos_plugins.citysim.raster import make_renderer
 
         r = make_renderer(renderer, city, Intrinsics().scaled(width, height), shadows=shadows)
     rgb, _, _, _ = r.render(pose)

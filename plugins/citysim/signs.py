@@ -1,7 +1,7 @@
 """Free-standing signs: a sign on its own pole (parking, bus stop), billboards on poles or feet, and
 poster stands.
 
-Signs on buildings are made with their building (`plugins.citysim.buildings`); these stand on
+Signs on buildings are made with their building (`avos_plugins.citysim.buildings`); these stand on
 sidewalks, lots and lawns wherever the placing code puts them.
 """
 from __future__ import annotations
@@ -11,12 +11,12 @@ from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
-from plugins.citysim import textures as T
-from plugins.citysim.catalog import BILLBOARD_TITLES, POSTER_TITLES
-from plugins.citysim.city import CLS
+from avos_plugins.citysim import textures as T
+from avos_plugins.citysim.catalog import BILLBOARD_TITLES, POSTER_TITLES
+from avos_plugins.citysim.city import CLS
 
 if TYPE_CHECKING:
-    from plugins.citysim.builder import CityBuilder
+    from avos_plugins.citysim.builder import CityBuilder
 
 
 def signpost(g: CityBuilder, x: float, y: float, z: float, lines: list[str], bg: str, symbol: str = "",

@@ -19,11 +19,11 @@ from avos_core.errors import AvosError
 from avos_core.interfaces import Simulator
 from avos_nav.motion import predict
 from avos_core.types import Action, Intrinsics, Observation, Pose, Segmentation, StepOutcome, Task
-from plugins.citysim.builder import build_city
-from plugins.citysim.city import VOCABULARY, City
-from plugins.citysim.render import MAX_DEPTH, Renderer
-from plugins.citysim.raster import RENDERERS, make_renderer, unavailable
-from plugins.citysim.scenes import SCENES, scene_info
+from avos_plugins.citysim.builder import build_city
+from avos_plugins.citysim.city import VOCABULARY, City
+from avos_plugins.citysim.render import MAX_DEPTH, Renderer
+from avos_plugins.citysim.raster import RENDERERS, make_renderer, unavailable
+from avos_plugins.citysim.scenes import SCENES, scene_info
 
 
 @dataclass

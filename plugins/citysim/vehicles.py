@@ -10,12 +10,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from plugins.citysim import textures as T
-from plugins.citysim.catalog import CAR_COLORS, JEEP_COLORS
-from plugins.citysim.city import CLS
+from avos_plugins.citysim import textures as T
+from avos_plugins.citysim.catalog import CAR_COLORS, JEEP_COLORS
+from avos_plugins.citysim.city import CLS
 
 if TYPE_CHECKING:
-    from plugins.citysim.builder import CityBuilder
+    from avos_plugins.citysim.builder import CityBuilder
 
 
 def vehicle(g: CityBuilder, cls: str, cx: float, cy: float, z: float, yaw: float, **attrs: Any) -> int:

@@ -72,7 +72,7 @@ class GroundedSamSegmenter(Segmenter):
     def __init__(self, cfg: GroundedSamConfig):
         super().__init__(cfg)
         try:
-            from plugins.grounded_sam.models import GroundedSam
+            from avos_plugins.grounded_sam.models import GroundedSam
         except ImportError as exc:  # the [vision] extra is missing
             raise AvosError(f"segmenter 'grounded_sam' needs torch and transformers ({exc.name} is not installed): "
                             "pip install -e .[vision]") from None
@@ -106,4 +106,4 @@ def register_segmenters(register):
 
 @hookimpl
 def config_search_path():
-    return "pkg://plugins.grounded_sam.conf"  # conf/segmenter/grounded_sam.yaml
+    return "pkg://avos_plugins.grounded_sam.conf"  # conf/segmenter/grounded_sam.yaml

@@ -12,7 +12,7 @@ import numpy as np
 
 from avos_core.errors import AvosError
 
-from plugins.grounded_sam.boxes import label_boxes, nms, text_passes, token_owners
+from avos_plugins.grounded_sam.boxes import label_boxes, nms, text_passes, token_owners
 
 import torch
 import transformers

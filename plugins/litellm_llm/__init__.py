@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from avos_core.hookspecs import hookimpl
 
-from plugins.litellm_llm.client import LiteLLM
+from avos_plugins.litellm_llm.client import LiteLLM
 
 
 @hookimpl
@@ -14,6 +14,6 @@ def register_llms(register):
 
 @hookimpl
 def summarize_sweep(sweep_dir, runs):
-    from plugins.litellm_llm.sweep import write_llm_summary
+    from avos_plugins.litellm_llm.sweep import write_llm_summary
 
     write_llm_summary(sweep_dir, runs)

@@ -25,8 +25,8 @@ from avos_core.errors import AvosError, BudgetExceeded
 from avos_core.interfaces import LLM
 from avos_core.queries import ParseError, Query
 
-from plugins.litellm_llm.cache import MODES, DiskCache, default_dir
-from plugins.litellm_llm.messages import Templates, cache_key, prompt_dirs, user_message
+from avos_plugins.litellm_llm.cache import MODES, DiskCache, default_dir
+from avos_plugins.litellm_llm.messages import Templates, cache_key, prompt_dirs, user_message
 
 # Sent as the key to servers that need none: the OpenAI SDK insists on one, and without an
 # explicit value litellm would fall back to OPENAI_API_KEY and hand a real key to a local server.

@@ -36,7 +36,7 @@ def _option_file(group: str, option: str) -> Optional[Path]:
 
 def missing_keys(options: list[str], key_env_override: Optional[str] = None) -> list[tuple[str, str]]:
     """(variable, option) for every swept llm option whose API key variable is unset."""
-    from plugins.litellm_llm.client import LiteLLMConfig
+    from avos_plugins.litellm_llm.client import LiteLLMConfig
 
     out = []
     for opt in options:

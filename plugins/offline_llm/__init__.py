@@ -21,12 +21,12 @@ from avos_core.hookspecs import hookimpl
 from avos_core.interfaces import LLM
 from avos_core.types import Action
 
-from plugins.offline_llm import commonsense as CS
-from plugins.offline_llm import matching, text
-from plugins.offline_llm.decisions import Decisions
-from plugins.offline_llm.matching import ImageMatcher
-from plugins.offline_llm.ocr import TextReader
-from plugins.offline_llm.text import TextRules
+from avos_plugins.offline_llm import commonsense as CS
+from avos_plugins.offline_llm import matching, text
+from avos_plugins.offline_llm.decisions import Decisions
+from avos_plugins.offline_llm.matching import ImageMatcher
+from avos_plugins.offline_llm.ocr import TextReader
+from avos_plugins.offline_llm.text import TextRules
 
 DEFAULT_ACTIONS = ("forward", "random")
 
@@ -105,7 +105,7 @@ class OfflineLLM(LLM):
             finally:
                 self.reader.counters = None
 
-    # -- kit: text (plugins.offline_llm.text) ----------------------------------------------
+    # -- kit: text (avos_plugins.offline_llm.text) ----------------------------------------------
     classes_in = staticmethod(text.classes_in)
     canonical = staticmethod(text.canonical)
     target_class = staticmethod(text.target_class)
@@ -118,7 +118,7 @@ class OfflineLLM(LLM):
                         vocabulary: Sequence[str] = ()) -> list[str]:
         return self.text.related_classes(text, category, max_classes, vocabulary)
 
-    # -- kit: images (plugins.offline_llm.matching) ----------------------------------------
+    # -- kit: images (avos_plugins.offline_llm.matching) ----------------------------------------
     colour_shares = staticmethod(matching.colour_shares)
 
     def text_colour_agreement(self, text: str, rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[float]:
@@ -128,7 +128,7 @@ class OfflineLLM(LLM):
                    text: str = "") -> float:
         return self.images.appearance(target_image, image, box, mask, text)
 
-    # -- kit: decisions (plugins.offline_llm.decisions) ------------------------------------
+    # -- kit: decisions (avos_plugins.offline_llm.decisions) ------------------------------------
     def target_like(self, label: str, text: str, category: Optional[str]) -> bool:
         return self.decisions.target_like(label, text, category)
 

@@ -1,8 +1,8 @@
 """The offline reasoner's judgements: which detected regions may be the target, whether the target
 is identified or only sighted, the action taken when no advice is, and the seeded randomness.
 
-It combines the text rules (`plugins.offline_llm.text`) and the image matcher
-(`plugins.offline_llm.matching`) into the decision rules the offline kit offers queries.
+It combines the text rules (`avos_plugins.offline_llm.text`) and the image matcher
+(`avos_plugins.offline_llm.matching`) into the decision rules the offline kit offers queries.
 """
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from avos_core.types import Action
-from plugins.offline_llm import commonsense as CS
-from plugins.offline_llm.matching import ImageMatcher
-from plugins.offline_llm.ocr import TextReader, name_match, squash
-from plugins.offline_llm.text import canonical, floors_named, look_alikes, own_name, target_class
+from avos_plugins.offline_llm import commonsense as CS
+from avos_plugins.offline_llm.matching import ImageMatcher
+from avos_plugins.offline_llm.ocr import TextReader, name_match, squash
+from avos_plugins.offline_llm.text import canonical, floors_named, look_alikes, own_name, target_class
 
 
 class Decisions:

@@ -13,8 +13,8 @@ from typing import Any, Optional
 import cv2
 import numpy as np
 
-from plugins.offline_llm import commonsense as CS
-from plugins.offline_llm.text import text_colours
+from avos_plugins.offline_llm import commonsense as CS
+from avos_plugins.offline_llm.text import text_colours
 
 
 def hist(rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[np.ndarray]:

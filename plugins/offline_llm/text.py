@@ -2,14 +2,14 @@
 how related another class is to it, and the colours and floors it gives the target.
 
 Text only: nothing here looks at an image. The attraction weights come from the config; the
-word lists and the near-by table from `plugins.offline_llm.commonsense`.
+word lists and the near-by table from `avos_plugins.offline_llm.commonsense`.
 """
 from __future__ import annotations
 
 import re
 from typing import Optional, Sequence
 
-from plugins.offline_llm import commonsense as CS
+from avos_plugins.offline_llm import commonsense as CS
 
 _PHRASES = sorted(CS.WORDS, key=len, reverse=True)
 _PHRASE_RE = re.compile(r"\b(" + "|".join(re.escape(p) for p in _PHRASES) + r")\b")

@@ -1,9 +1,9 @@
 """PRPSearcher (paper section 4): perceiver, reasoner and planner registered as ``prpsearcher``."""
 from avos_core.hookspecs import hookimpl
 
-from plugins.prpsearcher.perceiver import PRPPerceiver
-from plugins.prpsearcher.planner import PRPPlanner
-from plugins.prpsearcher.reasoner import PRPReasoner
+from avos_plugins.prpsearcher.perceiver import PRPPerceiver
+from avos_plugins.prpsearcher.planner import PRPPlanner
+from avos_plugins.prpsearcher.reasoner import PRPReasoner
 
 
 @hookimpl
@@ -23,4 +23,4 @@ def register_planners(register):
 
 @hookimpl
 def config_search_path():
-    return "pkg://plugins.prpsearcher.conf"  # this method's agent configs, prompts and experiments
+    return "pkg://avos_plugins.prpsearcher.conf"  # this method's agent configs, prompts and experiments

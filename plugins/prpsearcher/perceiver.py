@@ -15,7 +15,7 @@ from avos_nav.maps import OccupancyMap, SemanticMap, VoxelGrid
 from avos_nav.queries import RelatedSemanticsQuery
 from avos_core.types import CATEGORIES, Observation, TaskView
 
-from plugins.prpsearcher.common import TIMINGS, timed
+from avos_plugins.prpsearcher.common import TIMINGS, timed
 
 PROMPT_MODES = ("object_centric", "free", "human_design")
 

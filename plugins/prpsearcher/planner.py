@@ -13,13 +13,13 @@ from avos_nav.geometry import segment_blocked
 from avos_core.interfaces import Memory, Planner
 from avos_nav.maps import VoxelGrid, render_depth, visible_in_depth, visible_in_observation
 from avos_nav.motion import INVERSE, action_toward, in_bounds_moves, pose_key, predict
-from plugins.prpsearcher.queries import FALLBACKS, Advice, PlanAnswer, PlanningQuery
-from plugins.prpsearcher.uncertainty import ATTENUATIONS, UncertaintyMap
+from avos_plugins.prpsearcher.queries import FALLBACKS, Advice, PlanAnswer, PlanningQuery
+from avos_plugins.prpsearcher.uncertainty import ATTENUATIONS, UncertaintyMap
 from avos_core.types import Action, Decision, Observation, Pose, TaskView
 
-from plugins.prpsearcher import dumps
+from avos_plugins.prpsearcher import dumps
 
-from plugins.prpsearcher.common import TIMINGS, timed
+from avos_plugins.prpsearcher.common import TIMINGS, timed
 
 
 @dataclass

@@ -8,13 +8,13 @@ import numpy as np
 
 from avos_core.interfaces import Memory, Reasoner
 from avos_nav.maps import visible_in_observation
-from plugins.prpsearcher.cognitive import CognitiveMap
+from avos_plugins.prpsearcher.cognitive import CognitiveMap
 from avos_core.queries import Candidate
 from avos_nav.queries import candidate_from_detection
-from plugins.prpsearcher.queries import AttractionQuery
+from avos_plugins.prpsearcher.queries import AttractionQuery
 from avos_core.types import Observation, TaskView
 
-from plugins.prpsearcher.common import TIMINGS, timed
+from avos_plugins.prpsearcher.common import TIMINGS, timed
 
 
 @dataclass

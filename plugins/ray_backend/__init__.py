@@ -10,6 +10,6 @@ from avos_core.hookspecs import hookimpl
 
 @hookimpl
 def episode_backends():
-    from plugins.ray_backend.backend import RayBackend
+    from avos_plugins.ray_backend.backend import RayBackend
 
     return {"ray": RayBackend}

@@ -67,4 +67,4 @@ def register_planners(register):
 
 @hookimpl
 def config_search_path():
-    return "pkg://plugins.re.conf"  # this method's agent configs, prompts and experiments
+    return "pkg://avos_plugins.re.conf"  # this method's agent configs, prompts and experiments

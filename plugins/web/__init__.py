@@ -7,11 +7,11 @@ from avos_core.hookspecs import hookimpl
 
 @hookimpl
 def register_planners(register):
-    from plugins.web.human import HumanPlanner
+    from avos_plugins.web.human import HumanPlanner
 
     register(HumanPlanner)
 
 
 @hookimpl
 def config_search_path():
-    return "pkg://plugins.web.conf"  # conf/agent/human.yaml
+    return "pkg://avos_plugins.web.conf"  # conf/agent/human.yaml

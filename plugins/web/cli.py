@@ -24,7 +24,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"avos-web: error: --port {args.port}: valid 0..65535", file=sys.stderr)
         sys.exit(2)
     from avos_core.errors import AvosError
-    from plugins.web.server import Server, create_app
+    from avos_plugins.web.server import Server, create_app
 
     try:
         server = Server(create_app(None, roots), args.host, args.port)

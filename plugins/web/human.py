@@ -312,7 +312,7 @@ def hydra_run_dir() -> Optional[Path]:
 
 def hub_for(cfg: HumanConfig) -> Hub:
     """The process's hub for cfg's address, started (and its URL printed) on first use."""
-    from plugins.web.server import Server, create_app
+    from avos_plugins.web.server import Server, create_app
 
     with _HUBS_LOCK:
         for hub in _HUBS.values():

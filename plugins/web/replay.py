@@ -19,7 +19,7 @@ from omegaconf import OmegaConf
 from avos_core import metrics as M
 from avos_core.results import RESULTS, RUN_META, read_results
 from avos_core.types import Action, Task
-from plugins.web.human import RequestError, jpeg, png
+from avos_plugins.web.human import RequestError, jpeg, png
 
 # simulators that re-render offline and deterministically from the task and the actions; any other
 # (AirSim needs its live server and its world may have moved) shows the trace without frames

@@ -19,8 +19,8 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-from plugins.web.human import LOCAL_HOSTS, RequestError
-from plugins.web.replay import Replay
+from avos_plugins.web.human import LOCAL_HOSTS, RequestError
+from avos_plugins.web.replay import Replay
 
 STATIC = Path(__file__).resolve().parent / "static"
 COOKIE = "avos_fly"

@@ -5,6 +5,6 @@ from avos_core.hookspecs import hookimpl
 
 @hookimpl
 def register_datasets(register):
-    from plugins.citysim.benchmark.dataset import CitysimDataset
+    from avos_plugins.citysim.benchmark.dataset import CitysimDataset
 
     register(CitysimDataset)

@@ -54,7 +54,7 @@ def _table(specs) -> str:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from plugins.citysim.benchmark.plan import plan, stratified_subset
+    from avos_plugins.citysim.benchmark.plan import plan, stratified_subset
 
     specs = plan(args.size, args.seed)
     if args.subset:
@@ -64,7 +64,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from plugins.citysim.benchmark.generate import generate
+    from avos_plugins.citysim.benchmark.generate import generate
 
     t0 = time.perf_counter()
     scenes = [x.strip() for x in args.scenes.split(",") if x.strip()] if args.scenes else None
@@ -77,7 +77,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_path(args: argparse.Namespace) -> int:
-    from plugins.citysim.benchmark.dataset import cache_root, ensure_generated
+    from avos_plugins.citysim.benchmark.dataset import cache_root, ensure_generated
 
     print(ensure_generated(args.size, args.subset, args.seed, cache_root(args.cache_dir), args.workers,
                            not args.no_progress))

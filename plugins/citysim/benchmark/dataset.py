@@ -14,7 +14,7 @@ from avos_core.interfaces import Dataset
 from avos_core.tasks import load_task_file
 from avos_core.types import Task
 
-from plugins.citysim.benchmark.plan import FILES_VERSION, GENERATOR_VERSION
+from avos_plugins.citysim.benchmark.plan import FILES_VERSION, GENERATOR_VERSION
 
 CITYSIM_DIR = Path(__file__).resolve().parent.parent
 
@@ -57,7 +57,7 @@ def simulator_digest() -> str:
 
 def cache_key(size: int, subset: bool, seed: int, scenes: Optional[list[str]] = None) -> str:
     only = f"-scenes{'_'.join(sorted(scenes, key=str))}" if scenes else ""
-    from plugins.citysim.benchmark.generate import image_renderer
+    from avos_plugins.citysim.benchmark.generate import image_renderer
 
     # target images are drawn by citysim's default renderer, named here so that switching it regenerates
     return (f"citysim-g{GENERATOR_VERSION}f{FILES_VERSION}-{simulator_digest()}-{image_renderer()}-n{size}"
@@ -79,7 +79,7 @@ def ensure_generated(size: int, subset: bool, seed: int, root: Path, workers: in
     Generation writes into a temporary folder renamed into place when complete, under a file
     lock, so an interrupted or concurrent run never leaves a half-written benchmark behind.
     """
-    from plugins.citysim.benchmark.generate import generate
+    from avos_plugins.citysim.benchmark.generate import generate
 
     scenes = [str(s) for s in scenes or []]
     out = root / cache_key(size, subset, seed, scenes)

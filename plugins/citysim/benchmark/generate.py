@@ -24,10 +24,10 @@ from avos_core.errors import AvosError
 from avos_core.images import write_png
 from avos_core.types import CATEGORIES, DIFFICULTIES, Intrinsics, Pose
 
-from plugins.citysim.benchmark.lattice import YAWS, Lattice, count_actions, shortest_path
-from plugins.citysim.benchmark.plan import (FILES_VERSION, GENERATOR_VERSION, SUBSET_FRACTION, TaskSpec, derive_seed,
+from avos_plugins.citysim.benchmark.lattice import YAWS, Lattice, count_actions, shortest_path
+from avos_plugins.citysim.benchmark.plan import (FILES_VERSION, GENERATOR_VERSION, SUBSET_FRACTION, TaskSpec, derive_seed,
                                             fallbacks, plan, stratified_subset)
-from plugins.citysim.benchmark.visibility import VisibleCounter
+from avos_plugins.citysim.benchmark.visibility import VisibleCounter
 
 GRADE = {"easy": "1", "medium": "2", "hard": "3"}
 CATEGORY_CLASSES = {
@@ -46,7 +46,7 @@ IMAGE_SIZE = (400, 300)  # target image width, height (the published ones are a 
 
 def image_renderer() -> str:
     """The renderer that draws target images: citysim's default (`simulator.renderer`); it keys the cache."""
-    from plugins.citysim.sim import CitySimConfig
+    from avos_plugins.citysim.sim import CitySimConfig
 
     return CitySimConfig().renderer
 
@@ -65,7 +65,7 @@ class GenParams:
 
 def default_params(seed: int) -> GenParams:
     """The simulator's and runner's defaults: the oracle that judges episodes is the one used here."""
-    from plugins.citysim.sim import CitySimConfig
+    from avos_plugins.citysim.sim import CitySimConfig
 
     sim = CitySimConfig()
     return GenParams(seed=seed, success_radius=RunnerConfig().success_radius, clearance=sim.clearance,
@@ -77,11 +77,11 @@ class CityContext:
     """One built city and everything shared by the tasks drawn from it."""
 
     def __init__(self, scene_id: str, scene_seed: int, params: GenParams):
-        from plugins.citysim.builder import build_city
-        from plugins.citysim.render import Renderer
-        from plugins.citysim.scenes import scene_info
+        from avos_plugins.citysim.builder import build_city
+        from avos_plugins.citysim.render import Renderer
+        from avos_plugins.citysim.scenes import scene_info
 
-        from plugins.citysim.benchmark import describe
+        from avos_plugins.citysim.benchmark import describe
 
         self.describe = describe
         self.params = params
@@ -219,7 +219,7 @@ class CityContext:
         Named by a hash of its pixels: the name says nothing about the object id, the city seed or
         the scene (the task record keeps those in fields agents never receive)."""
         if obj_id not in self._images:
-            from plugins.citysim.render import target_image
+            from avos_plugins.citysim.render import target_image
 
             rgb = np.ascontiguousarray(target_image(self.city, obj_id, *IMAGE_SIZE, renderer=image_renderer()))
             digest = hashlib.sha256(repr(rgb.shape).encode() + rgb.tobytes()).hexdigest()[:16]
@@ -291,7 +291,7 @@ def run_job(args: tuple[str, int, list[TaskSpec], dict[int, int], GenParams, str
 
 
 def scene_records(scene_ids: list[str]) -> list[dict[str, Any]]:
-    from plugins.citysim.scenes import scene_info
+    from avos_plugins.citysim.scenes import scene_info
 
     out = []
     for s in sorted(scene_ids, key=int):

@@ -17,7 +17,7 @@ from avos_core.errors import AvosError
 from avos_core.tasks import PAPER_CATEGORY_COUNTS, PAPER_GRADE_COUNTS
 from avos_core.types import CATEGORIES, DIFFICULTIES
 
-from plugins.citysim.scenes import SCENES
+from avos_plugins.citysim.scenes import SCENES
 
 GENERATOR_VERSION = "1"  # bump when generated files change for the same parameters (it keys the cache and seeds the plan)
 # bump when the files change but the plan does not (keys the cache only). 2: target images are
