@@ -1,13 +1,16 @@
 """How much an image region looks like the target image, by OpenCV: hue-saturation histograms, the
 target cut out of its image with GrabCut, ORB descriptor matches, and the colours a text names.
 
-`ImageMatcher` owns the state this needs: one ORB detector and the target features keyed by the
+`ImageMatcher` owns the state this needs: one ORB detector, the target features keyed by the
 target image's content (GrabCut draws from OpenCV's RNG seeded per call, so features are a
-function of the pixels alone). It is not thread-safe; `OfflineLLM` serialises its callers.
+function of the pixels alone) and the scores of the regions it saw lately, keyed by their pixels
+(a step's queries score the same regions again, each with its own candidate objects). It is not
+thread-safe; `OfflineLLM` serialises its callers.
 """
 from __future__ import annotations
 
 import hashlib
+from collections import OrderedDict
 from typing import Any, Optional
 
 import cv2
@@ -28,36 +31,58 @@ def hist(rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[np.ndarray]:
     return h / s if s > 0 else None
 
 
-def colour_shares(rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[np.ndarray]:
-    """Share of the region's pixels per `commonsense.COLOUR_NAMES` entry, by plain HSV rules."""
-    hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
-    px = hsv[mask] if mask is not None else hsv.reshape(-1, 3)
-    if len(px) == 0:
-        return None
-    H, S, V = (px[:, i].astype(np.int16) for i in range(3))
+def _colour_names(H: np.ndarray, S: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """`commonsense.COLOUR_NAMES` index of each (H, S, V) by plain HSV rules (arrays broadcast)."""
     names = CS.COLOUR_NAMES
-    out = np.full(len(px), names.index("grey"), np.int64)
+    out = np.full(np.broadcast_shapes(H.shape, S.shape, V.shape), names.index("grey"), np.uint8)
     achro = (S < 45) | ((S < 70) & (V > 200))
-    out[achro & (V >= 185)] = names.index("white")
+    out[np.broadcast_to(achro & (V >= 185), out.shape)] = names.index("white")
     chrom = ~achro & (V >= 55)
     for (lo, hi), name in CS.HUE_BANDS:
         out[chrom & (H >= lo) & (H < hi)] = names.index(name)
     out[chrom & (H >= 5) & (H < 25) & (V < 150)] = names.index("brown")
     out[chrom & (H >= 10) & (H < 30) & (S < 100) & (V >= 170)] = names.index("beige")
-    out[V < 55] = names.index("black")
-    return np.bincount(out, minlength=len(names)) / len(px)
+    out[np.broadcast_to(V < 55, out.shape)] = names.index("black")
+    return out
+
+
+_NAME_LUT: Optional[np.ndarray] = None
+
+
+def colour_name_lut() -> np.ndarray:
+    """`_colour_names` of every 8-bit OpenCV HSV value, flat at (H * 256 + S) * 256 + V: the rules run
+    once per process (~0.3 s) instead of a dozen passes over every region's pixels."""
+    global _NAME_LUT
+    if _NAME_LUT is None:
+        H, S, V = (np.arange(n, dtype=np.int16).reshape(sh) for n, sh in ((180, (-1, 1, 1)), (256, (1, -1, 1)), (256, (1, 1, -1))))
+        _NAME_LUT = _colour_names(H, S, V).reshape(-1)
+    return _NAME_LUT
+
+
+def colour_shares(rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[np.ndarray]:
+    """Share of the region's pixels per `commonsense.COLOUR_NAMES` entry, by plain HSV rules."""
+    hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
+    # named over the whole crop, then masked: a boolean index into a 3-channel image is the slow part
+    flat = (hsv[..., 0].astype(np.int32) << 16) | (hsv[..., 1].astype(np.int32) << 8) | hsv[..., 2]
+    names = np.take(colour_name_lut(), flat)
+    names = names[mask] if mask is not None else names.reshape(-1)
+    if len(names) == 0:
+        return None
+    return np.bincount(names, minlength=len(CS.COLOUR_NAMES)) / len(names)
 
 
 class ImageMatcher:
     """Appearance similarity of image regions to a target image (see `appearance`)."""
 
     TARGET_CACHE = 4  # target images whose features are kept (the task's image and a resized copy of it)
+    SCORE_CACHE = 1024  # region scores kept: a score is a pure function of the region's pixels, mask and text
 
     def __init__(self, cfg):
         self.cfg = cfg
         self._orb = cv2.ORB_create(nfeatures=300)
         self._target_cache: dict[bytes, Any] = {}
         self._last_image: Optional[tuple] = None  # (array, content key): the array is held, so `is` stays valid
+        self._scores: OrderedDict[bytes, float] = OrderedDict()
 
     def text_colour_agreement(self, text: str, rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[float]:
         """How well a region shows the colours the text names (mean over them), None when it names none."""
@@ -91,13 +116,7 @@ class ImageMatcher:
         GrabCut's k-means draws from OpenCV's RNG seeded here, so the features are a function of the
         pixels alone, never of what ran earlier in the process.
         """
-        last = self._last_image
-        if last is not None and last[0] is target_image:  # hashing every call would cost ~1 ms a candidate
-            key = last[1]
-        else:
-            img = np.ascontiguousarray(target_image)
-            key = hashlib.sha1(img.tobytes()).digest() + repr(img.shape).encode()
-            self._last_image = (target_image, key)
+        key = self._target_key(target_image)
         hit = self._target_cache.get(key)
         if hit is not None:
             return hit
@@ -130,18 +149,43 @@ class ImageMatcher:
         self._target_cache[key] = feats
         return feats
 
+    def _target_key(self, target_image: np.ndarray) -> bytes:
+        last = self._last_image
+        if last is not None and last[0] is target_image:  # hashing every call would cost ~1 ms a candidate
+            return last[1]
+        img = np.ascontiguousarray(target_image)
+        key = hashlib.sha1(img.tobytes()).digest() + repr(img.shape).encode()
+        self._last_image = (target_image, key)
+        return key
+
     def appearance(self, target_image: np.ndarray, image: np.ndarray, box: Any = None, mask: Any = None,
                    text: str = "") -> float:
         """Hue-saturation histogram intersection with the target's pixels, blended with the ORB match
         rate (`local_weight`) and, when `text` names the target's colours, with how well the region
         shows them (`text_colour_weight`)."""
-        t_hist, t_desc = self.target_features(target_image)
         if box is not None:
             x0, y0, x1, y1 = (int(round(v)) for v in box)
             x0, y0 = max(0, x0), max(0, y0)
             x1, y1 = min(image.shape[1], max(x1, x0 + 1)), min(image.shape[0], max(y1, y0 + 1))
             image = image[y0:y1, x0:x1]
             mask = None if mask is None else np.asarray(mask)[y0:y1, x0:x1]
+        h = hashlib.sha1(np.ascontiguousarray(image).tobytes())
+        if mask is not None:
+            h.update(np.ascontiguousarray(mask).tobytes())
+        key = b"".join((self._target_key(target_image), h.digest(), repr((image.shape, image.dtype.str, None if mask is None
+                        else (mask.shape, mask.dtype.str))).encode(), text.encode()))
+        hit = self._scores.get(key)
+        if hit is not None:
+            self._scores.move_to_end(key)
+            return hit
+        score = self._appearance(target_image, image, mask, text)
+        self._scores[key] = score
+        if len(self._scores) > self.SCORE_CACHE:
+            self._scores.popitem(last=False)
+        return score
+
+    def _appearance(self, target_image: np.ndarray, image: np.ndarray, mask: Optional[np.ndarray], text: str) -> float:
+        t_hist, t_desc = self.target_features(target_image)
         c_hist = hist(image, mask)
         if t_hist is None or c_hist is None:
             return 0.0
