@@ -70,11 +70,17 @@ def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.nd
     Planar depth understates how far an object off the optical axis is (by up to 1/cos 45 deg at
     the image edge), and success is judged on straight-line distance, so targets are judged by range.
     """
-    v, u = np.nonzero(mask[::stride, ::stride])
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if len(rows) == 0:
+        return None, None, None, None
+    # the stride grid (rows and columns 0, stride, 2 stride, ...) within the region's box only:
+    # the same pixels in the same order as over the whole image, for a fraction of the scan
+    r0, c0 = -(-rows[0] // stride) * stride, -(-cols[0] // stride) * stride
+    v, u = np.nonzero(mask[r0:rows[-1] + 1:stride, c0:cols[-1] + 1:stride])
     if len(v) == 0:
-        v, u = np.nonzero(mask)
-        stride = 1
-    v, u = v * stride, u * stride
+        r0, c0, stride = rows[0], cols[0], 1
+        v, u = np.nonzero(mask[r0:rows[-1] + 1, c0:cols[-1] + 1])
+    v, u = v * stride + r0, u * stride + c0
     d = depth[v, u].astype(np.float64)
     ok = np.isfinite(d) & (d > 0) & (d < max_depth - 1e-3)
     if not ok.any():
@@ -87,9 +93,9 @@ def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.nd
     ahead = world[:, 0] * h[0] + world[:, 1] * h[1]
     left = -world[:, 0] * h[1] + world[:, 1] * h[0]
     rng = float(np.median(d[ok] * np.sqrt(1.0 + x * x + y * y)))
-    rows = np.flatnonzero(mask.any(axis=1))
     cut = rows[0] == 0 or rows[-1] == mask.shape[0] - 1
-    lo, hi = np.percentile(world[:, 2], [2, 98])
-    a_lo, a_hi, l_lo, l_hi = *np.percentile(ahead, [2, 98]), *np.percentile(left, [2, 98])
-    return (rng, (float(np.median(ahead)), float(np.median(left)), float(np.median(world[:, 2]))),
+    pts = np.stack([ahead, left, world[:, 2]])  # one quantile call for the three rows (row by row, the same values)
+    (a_lo, l_lo, lo), (a_hi, l_hi, hi) = np.percentile(pts, [2, 98], axis=1)
+    med = np.median(pts, axis=1)
+    return (rng, (float(med[0]), float(med[1]), float(med[2])),
             None if cut else float(hi - lo), float(max(a_hi - a_lo, l_hi - l_lo)))
