@@ -14,7 +14,11 @@ and its hand-over), segment (the segmenter), perceive (the perceiver's own work:
 included), grabcut (cv2.grabCut, wherever it is called), ocr (the offline reasoner's PP-OCR
 engine, each reading it runs), plan (the planner's own work), runner
 (the rest of the step), write (EpisodeResult.to_dict + a results.jsonl append with fsync, per
-step), setup (reset of simulator and agent, per step). All in ms per step, means over the steps flown.
+step), setup (reset of simulator and agent, per step). All in ms per step, means over the steps flown;
+`step median` is the median wall time of one step (from one `act` to the next, the last to the
+episode's end), `CPU median` the median CPU time of the process over the same spans (all its
+threads: the GL thread's and llvmpipe's included; the fairer figure on a shared machine). The OCR engine's one-off load (once per process in a run, once per agent here) is
+left out of the figures and printed apart.
 
     python bench/bench_step.py [--tasks 2] [--agents re,fbe] [--renderer raster|raycast] [--blas-threads N] [ARGS...]
 
@@ -105,6 +109,7 @@ def agent_names() -> list[str]:
 
 def profile(agent: str, tasks, extra: list[str], timers: Timers) -> tuple[int, float, str]:
     import cv2
+    import numpy as np
 
     from avos_core import cli
     from avos_core.config import build, build_agent, runner_config
@@ -141,14 +146,27 @@ def profile(agent: str, tasks, extra: list[str], timers: Timers) -> tuple[int, f
     cv2.grabCut = lambda *a, **k: timers.run("grabcut", grab, *a, **k)
     if llm is not None and hasattr(llm, "reader"):  # the offline reasoner's PP-OCR readings (cache misses)
         timers.wrap(llm.reader, "_run", "ocr")
+        timers.wrap(llm.reader, "_load", "load")
+    marks: list[tuple[float, float]] = []
+    act = ag.act
+
+    def act_marked(*a, **k):
+        marks.append((time.perf_counter(), time.process_time()))
+        return act(*a, **k)
+
+    ag.act = act_marked
+    per_step: list[np.ndarray] = []
     steps, wall = 0, 0.0
     try:
         with tempfile.TemporaryDirectory() as tmp:
             store = ResultsStore(Path(tmp), "bench", {})
             for task in tasks:
                 t = time.perf_counter()
+                marks.clear()
                 res = run_episode(task, sim, ag, rc)
-                wall += time.perf_counter() - t
+                end = time.perf_counter()
+                wall += end - t
+                per_step.append(np.diff(np.array(marks + [(end, time.process_time())]), axis=0))
                 t = time.perf_counter()
                 store.append(res.to_dict())
                 timers.acc["write"] += time.perf_counter() - t
@@ -157,12 +175,14 @@ def profile(agent: str, tasks, extra: list[str], timers: Timers) -> tuple[int, f
                     print(f"  {agent} task {task.id}: {res.error.splitlines()[0]}")
     finally:
         cv2.grabCut = grab
+        ag.__dict__.pop("act", None)
         timers.unwrap()
         sim.close()
         if llm is not None:
             llm.close()
     renderer = str(cfg.simulator.get("renderer", "raycast"))
-    return steps, wall, renderer
+    spans = np.concatenate(per_step) if per_step else np.full((1, 2), np.nan)
+    return steps, wall, renderer, tuple(np.median(spans, axis=0) * 1000.0)
 
 
 def main() -> None:
@@ -203,25 +223,29 @@ def main() -> None:
     for name in agents:
         timers = Timers()
         try:
-            steps, wall, renderer = profile(name, tasks, extra, timers)
+            steps, wall, renderer, median = profile(name, tasks, extra, timers)
         except Exception as exc:  # an agent that cannot be built here is reported, the others go on
             print(f"  {name}: not profiled ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})")
             continue
         if steps == 0:
             continue
         acc = dict(timers.acc)
-        loop = wall - acc.get("setup", 0.0)
+        load = acc.pop("load", 0.0)
+        loop = wall - acc.get("setup", 0.0) - load
         inner = sum(v for k, v in acc.items() if k not in ("setup", "write"))
         acc["runner"] = max(loop - inner, 0.0)
-        rows.append((name, renderer, steps, {p: 1000.0 * acc.get(p, 0.0) / steps for p in PARTS}))
-    head = "| agent | renderer | steps | " + " | ".join(PARTS) + " | step total |"
+        rows.append((name, renderer, steps, {p: 1000.0 * acc.get(p, 0.0) / steps for p in PARTS}, median, load))
+    head = "| agent | renderer | steps | " + " | ".join(PARTS) + " | step total | step median | CPU median |"
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
-    for name, renderer, steps, ms in rows:
+    for name, renderer, steps, ms, median, _ in rows:
         total = sum(ms.values())
-        print(f"| {name} | {renderer} | {steps} | " + " | ".join(f"{ms[p]:.1f}" for p in PARTS) + f" | {total:.1f} |")
+        print(f"| {name} | {renderer} | {steps} | " + " | ".join(f"{ms[p]:.1f}" for p in PARTS) + f" | {total:.1f} | {median[0]:.1f} | {median[1]:.1f} |")
     if rows:
         print("(ms per step; each part excludes the wrapped parts it calls; runner = the loop's own rest)")
+        loads = [f"{name} {1000 * load:.0f} ms" for name, *_, load in rows if load]
+        if loads:
+            print(f"OCR engine load (once per process in a run; not in the figures): {', '.join(loads)}")
 
 
 if __name__ == "__main__":
