@@ -121,8 +121,8 @@ def main() -> None:
         futures = {name: ex.submit(run_agent, name, overrides) for name in agents}
         for name, fut in futures.items():
             out[name] = fut.result()
+            Path(a.out).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")  # after each agent: a partial file to compare
             print(f"{name}: {len(out[name])} episodes", flush=True)
-    Path(a.out).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     print(f"wrote {a.out} ({len(out)} agents)")
 
 
