@@ -67,7 +67,10 @@ def run_agent(agent: str, overrides: list[str]) -> dict[str, str]:
 
         runner.run(cfg, Path(tmp), console=Console(stderr=True, quiet=True))
         lines = (Path(tmp) / "results.jsonl").read_text().splitlines()
-    return {str(r["task_id"]): digest(r) for r in map(json.loads, lines)}
+    recs = [json.loads(x) for x in lines]
+    print(f"{agent}: {len(recs)} episodes, {sum(r['steps'] for r in recs)} steps, {sum(bool(r['success']) for r in recs)} "
+          f"successes, {sum(bool(r.get('error')) for r in recs)} errors", flush=True)
+    return {str(r["task_id"]): digest(r) for r in recs}
 
 
 def pinned_cache(bench_dir: str, overrides: list[str]) -> str:
@@ -122,7 +125,6 @@ def main() -> None:
         for name, fut in futures.items():
             out[name] = fut.result()
             Path(a.out).write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")  # after each agent: a partial file to compare
-            print(f"{name}: {len(out[name])} episodes", flush=True)
     print(f"wrote {a.out} ({len(out)} agents)")
 
 
