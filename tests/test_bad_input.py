@@ -17,7 +17,8 @@ from avos_core import plugins
 from avos_core.errors import AvosError
 from avos_core.queries import Query
 from avos_plugins.prpsearcher.queries import Advice, PlanningQuery
-from avos_core.tasks import filter_tasks, load_task_file, validate_task_file
+from avos_core.tasks import filter_tasks, load_task_file
+from avos_plugins.cityavos.validate import validate_task_file
 from avos_core.types import Action
 from avos_plugins.cityavos import DATA_DIR
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from avos_core.errors import AvosError
-from avos_core.tasks import load_task_file, validate_task_file
+from avos_core.tasks import load_task_file
+from avos_plugins.cityavos.validate import validate_task_file
 from avos_core.types import Pose
 from avos_plugins.citysim.benchmark import dataset as D
 from avos_plugins.citysim.benchmark import describe

@@ -7,7 +7,8 @@ import pytest
 
 from avos_core.images import write_png
 from avos_core.errors import AvosError
-from avos_core.tasks import PAPER_GRADE_COUNTS, load_task_file, validate_task_file
+from avos_core.tasks import PAPER_GRADE_COUNTS, load_task_file
+from avos_plugins.cityavos.validate import validate_task_file
 from avos_plugins.cityavos import DATA_DIR, CityAVOSConfig, CityAVOSDataset, derive_base_tasks
 
 

@@ -26,6 +26,6 @@ def test_every_package_folder_is_in_the_package_list():
 
 def test_the_builtins_import_as_avos_plugins_not_plugins():
     spec = importlib.util.find_spec("avos_plugins.prpsearcher")
-    assert spec is not None and Path(spec.origin).parent == ROOT / "plugins" / "prpsearcher"
+    assert spec is not None and Path(spec.origin).resolve().parent == (ROOT / "plugins" / "prpsearcher").resolve()
     eps = _pyproject()["project"]["entry-points"]["avos"]
     assert all(v.startswith("avos_plugins.") for v in eps.values()), eps

@@ -16,7 +16,6 @@ import threading
 import time
 import weakref
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -153,20 +152,8 @@ def _scene_from_record(sid: str, rec: Any) -> tuple[SceneInfo, str]:
     return scene, frame
 
 
-@lru_cache(maxsize=16)
-def _radian_yaw_ids(source: str) -> Optional[frozenset[str]]:
-    """Task ids the loader's validation reports as having radian start yaws (None: no report)."""
-    try:
-        from avos_core.tasks import validate_task_file
-    except ImportError:
-        return None
-    try:
-        return frozenset(i for f in validate_task_file(source).by_code("radian_yaw") for i in f.task_ids)
-    except AvosError:
-        return None
-
-
 def _looks_radian(raw: float) -> bool:
+    """The task-file audit's ``radian_yaw`` rule: a yaw that is not a whole degree and lies within 2 pi."""
     return not float(raw).is_integer() and abs(raw) <= 2 * math.pi + 1e-3
 
 
@@ -264,9 +251,7 @@ class AirSimSimulator(Simulator):
         if raw is None or units == "degrees":
             return task.start_pose
         if units == "auto":
-            flagged = _radian_yaw_ids(task.source) if task.source else None
-            is_rad = (task.id in flagged) if flagged is not None else _looks_radian(float(raw))
-            if not is_rad:
+            if not _looks_radian(float(raw)):
                 return task.start_pose
         ned = task.extras.get("frame", "airsim_ned") == "airsim_ned"
         as_degrees = ned_yaw_to_enu(float(raw)) if ned else normalize_yaw(float(raw))

@@ -1,6 +1,6 @@
 """The published CityAVOS task files (vendored in ``data/``) as the dataset ``cityavos``.
 
-The files are loaded as published and checked by `avos_core.tasks.validate_task_file`; every
+The files are loaded as published and checked by `validate_task_file` (``validate.py``); every
 defect is reported, none is fixed. These tasks need the paper's simulator (EmbodiedCity on
 AirSim): their positions are AirSim NED metres in a city that citysim does not model.
 """
@@ -13,7 +13,8 @@ from avos_core.config import DatasetConfig, one_of
 from avos_core.errors import AvosError
 from avos_core.hookspecs import hookimpl
 from avos_core.interfaces import Dataset
-from avos_core.tasks import PAPER_GRADE_COUNTS, Finding, ValidationReport, load_task_file, validate_task_file
+from avos_core.tasks import PAPER_GRADE_COUNTS, load_task_file
+from avos_plugins.cityavos.validate import Finding, ValidationReport, validate_task_file
 from avos_core.types import Task
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
@@ -73,6 +74,9 @@ class CityAVOSDataset(Dataset):
         self.dir = Path(cfg.data_dir).expanduser() if cfg.data_dir else DATA_DIR
         if not self.dir.is_dir():
             raise AvosError(f"dataset.data_dir {self.dir} is not a folder")
+
+    # any task file's audit (``avos-dataset validate PATH``), for callers that reach it through the registry
+    audit = staticmethod(validate_task_file)
 
     def file(self, subset: int) -> Path:
         return self.dir / f"target_information_{subset}.json"

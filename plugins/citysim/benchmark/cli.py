@@ -9,28 +9,22 @@ from collections import Counter
 from pathlib import Path
 
 from avos_core.errors import AvosError
-from avos_core.tasks import PAPER_CATEGORY_COUNTS, PAPER_GRADE_COUNTS, ValidationReport, validate_task_file
+from avos_core.tasks import PAPER_CATEGORY_COUNTS, PAPER_GRADE_COUNTS
 from avos_core.types import CATEGORIES, DIFFICULTIES
 
 
-def _published_reports() -> list[ValidationReport]:
-    """Reports of the published files, through the registered ``cityavos`` dataset."""
+def cmd_validate(args: argparse.Namespace) -> int:
+    # the audit is the registered ``cityavos`` dataset's (it knows the published files' defects);
+    # reached through the registry, since one plugin does not import another
     from avos_core import config, plugins
 
     plugins.load_plugins()
-    out = []
-    for subset in (605, 2420):
-        ds = config.build("dataset", {"name": "cityavos", "subset": subset}, "dataset")
-        out.append(ds.report())
-    return out
-
-
-def cmd_validate(args: argparse.Namespace) -> int:
+    cityavos = plugins.get("dataset", "cityavos")
     if args.paths:
-        reports = [validate_task_file(p, expected_grades=PAPER_GRADE_COUNTS, expected_categories=PAPER_CATEGORY_COUNTS)
+        reports = [cityavos.audit(p, expected_grades=PAPER_GRADE_COUNTS, expected_categories=PAPER_CATEGORY_COUNTS)
                    for p in args.paths]
     else:
-        reports = _published_reports()
+        reports = [config.build("dataset", {"name": "cityavos", "subset": s}, "dataset").report() for s in (605, 2420)]
     if args.json:
         print(json.dumps([r.to_dict() for r in reports], indent=2))
     else:
