@@ -69,6 +69,10 @@ def check_choices(cfg: Any, where: str) -> None:
 class Simulator(Component, abc.ABC):
     """A world the runner flies the UAV in."""
 
+    # True: `privileged_frame` gives each view's ground truth; a run pairing a privileged segmenter
+    # with a simulator without it is refused at start
+    ground_truth: ClassVar[bool] = False
+
     @abc.abstractmethod
     def reset(self, task: Task) -> Observation:
         """Load the task's scene, place the UAV at the start pose, return the first observation."""
@@ -85,7 +89,7 @@ class Simulator(Component, abc.ABC):
         """Ground truth of the current view (instance ids permuted per episode, class ids), or None.
 
         Privileged: the runner passes it only to segmenters with ``privileged = True``, never to a
-        stage; the default (a simulator without a segmentation channel) is None.
+        stage; a simulator that gives it sets ``ground_truth = True``, the default is None.
         """
         return None
 

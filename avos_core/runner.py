@@ -317,7 +317,11 @@ def run(cfg: DictConfig, run_dir: Path, console=None) -> dict[str, Any]:
     # theta) fails the run at start, never in an episode, and leaves no run.json behind
     worker = Worker.create(cfg, run_dir)
     try:
-        sim = worker.slots[0][0]
+        sim, agent = worker.slots[0]
+        if agent.privileged and not sim.ground_truth:
+            rgb = [n for n in plugins.names("segmenter") if not plugins.get("segmenter", n).privileged]
+            raise AvosError(f"segmenter {cfg.segmenter.name!r} reads the simulator's ground truth, which simulator "
+                            f"{cfg.simulator.name!r} does not give; valid segmenters for it: {', '.join(rgb) or '(none installed)'}")
         for t in tasks:
             why = sim.check_task(t)
             if why:

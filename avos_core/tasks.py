@@ -20,7 +20,7 @@ import numpy as np
 
 from avos_core.errors import AvosError
 from avos_core.frames import ned_to_enu, ned_yaw_to_enu
-from avos_core.types import CATEGORIES, DIFFICULTIES, Pose, SceneInfo, Task
+from avos_core.types import CATEGORIES, Pose, SceneInfo, Task
 
 GRADES = {"1": "easy", "2": "medium", "3": "hard"}
 REQUIRED = ("mission_id", "scene_id", "mission_grade", "initial_pos", "target_pos", "target_text", "target_image_path")
@@ -207,14 +207,13 @@ def filter_tasks(tasks: Iterable[Task], limit: Optional[int] = None, difficulty:
                  category: Iterable[str] = (), scene: Iterable[str] = (), ids: Iterable[str] = (),
                  sample: Optional[int] = None, sample_seed: int = 0) -> list[Task]:
     """Apply the dataset filters (each an allow-list; empty = all), then the sample, then the limit."""
+    from avos_core.config import DatasetConfig
+    from avos_core.interfaces import check_choices
+
+    # a run checked these with its config already; a direct caller gets the same checks and messages
+    check_choices(DatasetConfig(limit=limit, difficulty=list(difficulty), category=list(category), sample=sample), "dataset")
     tasks = list(tasks)
     diffs, cats, scenes, idset = set(difficulty), set(category), set(scene), set(ids)
-    bad = diffs - set(DIFFICULTIES)
-    if bad:
-        raise AvosError(f"dataset.difficulty has {sorted(bad)}; valid: {', '.join(DIFFICULTIES)}")
-    bad = cats - set(CATEGORIES)
-    if bad:
-        raise AvosError(f"dataset.category has {sorted(bad)}; valid: {', '.join(CATEGORIES)}")
     out = [
         t for t in tasks
         if (not diffs or t.difficulty in diffs) and (not cats or t.category in cats)
@@ -227,8 +226,6 @@ def filter_tasks(tasks: Iterable[Task], limit: Optional[int] = None, difficulty:
     if sample is not None:
         out = stratified_sample(out, sample, sample_seed)
     if limit is not None:
-        if limit < 0:
-            raise AvosError("dataset.limit must be >= 0")
         out = out[:limit]
     if not out:
         # an empty run would print an empty table and exit 0, which reads as "nothing failed"

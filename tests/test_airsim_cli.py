@@ -98,3 +98,13 @@ def test_unreachable_simulator_fails_before_the_run_on_one_line(published, tmp_p
     assert p.returncode != 0 and len(err) == 1, p.stderr
     assert err[0].startswith("avos: error: simulator 'airsim' cannot run task 1: cannot reach AirSim at "
                              f"127.0.0.1:{port}"), err[0]
+
+
+def test_a_ground_truth_segmenter_on_airsim_is_refused_at_start(published, tmp_path):
+    out = tmp_path / "run"
+    args = [a for a in airsim_args(0, published.parent, out) if a not in ("agent=random_walk", "~llm", "~segmenter")]
+    p = run_avos(*args, "agent=prpsearcher", "llm=offline", "segmenter=gt", tasks=published)
+    err = [ln for ln in p.stderr.strip().splitlines() if ln.startswith("avos: error")]
+    assert p.returncode == 2 and len(err) == 1, p.stderr
+    assert "segmenter 'gt'" in err[0] and "simulator 'airsim'" in err[0] and "grounded_sam" in err[0], err
+    assert not (out / "results.jsonl").exists() and not (out / "run.json").exists()

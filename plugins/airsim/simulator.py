@@ -162,6 +162,9 @@ class AirSimSimulator(Simulator):
 
     name = "airsim"
     Config = AirSimConfig
+    # AirSim's segmentation image marks only the target (the oracle's channel): as ground truth it
+    # would give the answer away, so a privileged segmenter (`gt`) is refused here
+    ground_truth = False
 
     def __init__(self, cfg: AirSimConfig):
         super().__init__(cfg)  # runs AirSimConfig.validate: the records below parse
@@ -464,11 +467,6 @@ class AirSimSimulator(Simulator):
         # carry an id) and simGetObjectPose serve the runner's oracle and prepare_task, never an agent
         self.last_obs = Observation(rgb, depth, pose, intr, max_depth=self.cfg.max_depth)
         return self.last_obs
-
-    def privileged_frame(self) -> None:
-        """None: AirSim's segmentation image marks only the target (the oracle's channel), so it
-        would give the answer away; a privileged segmenter (`gt`) cannot run here."""
-        return None
 
     def reset(self, task: Task) -> Observation:
         task = self.prepare_task(task)

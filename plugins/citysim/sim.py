@@ -132,6 +132,8 @@ class CitySim(Simulator):
         self._last = (self.pose, inst, sem)
         return Observation(rgb, depth, self.pose, self.intr, max_depth=MAX_DEPTH)
 
+    ground_truth = True
+
     def privileged_frame(self) -> Optional[Segmentation]:
         """The current view's instance ids (this episode's permutation) and class ids; for a
         privileged segmenter only (the runner hands it over; no stage ever receives it)."""

@@ -99,6 +99,8 @@ class BoxesSim(Simulator):
         self._seg = Segmentation(self._ids(inst), sem.astype(np.int32), CLASSES, self.pose)
         return Observation(rgb, d, self.pose, self.intr)
 
+    ground_truth = True
+
     def privileged_frame(self) -> Segmentation:
         return self._seg
 
