@@ -282,7 +282,7 @@ def test_without_the_extra_the_run_stops_at_start_on_one_line(tiny, tmp_path):
     (fake / "torch").mkdir(parents=True)
     (fake / "torch" / "__init__.py").write_text("raise ModuleNotFoundError(\"No module named 'torch'\", name='torch')\n")
     p = run_avos(*citysim_args(tiny, tmp_path / "run"), env={"PYTHONPATH": str(fake)})
-    err = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    err = [ln for ln in p.stderr.splitlines() if ln.strip() and not ln.startswith("generating ")]  # a first use generates the benchmark, with its bar
     assert p.returncode != 0 and len(err) == 1, p.stderr
     assert err[0] == ("avos: error: segmenter 'grounded_sam' needs torch and transformers (torch is not installed): "
                       "pip install -e .[vision]"), err[0]
@@ -294,7 +294,7 @@ def test_offline_hub_id_stops_at_start_on_one_line(tiny, tmp_path):
     p = run_avos(*citysim_args(tiny, out, "segmenter.detector=IDEA-Research/grounding-dino-tiny",
                                "segmenter.allow_download=true", f"segmenter.cache_dir={tmp_path / 'cache'}"),
                  env={"HF_HUB_OFFLINE": "1"})
-    err = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    err = [ln for ln in p.stderr.splitlines() if ln.strip() and not ln.startswith("generating ")]  # a first use generates the benchmark, with its bar
     assert p.returncode != 0 and len(err) == 1, p.stderr
     assert "segmenter.detector='IDEA-Research/grounding-dino-tiny' is not in the Hugging Face cache" in err[0]
     assert "downloads are off (HF_HUB_OFFLINE=1)" in err[0] and "hf download IDEA-Research/grounding-dino-tiny" in err[0]
