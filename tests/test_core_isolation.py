@@ -129,3 +129,25 @@ def test_plugins_import_only_the_core_and_themselves():
             others = [m for m in _imports(path)
                       if m.startswith("avos_plugins.") and m.split(".")[1] != pkg.name]
             assert not others, f"{path.relative_to(ROOT)} imports another plugin's modules: {others}"
+
+
+def _code_lines(path: Path) -> int:
+    """Lines with code, as cloc counts Python: blank lines, comments and docstrings are not code."""
+    src = path.read_text()
+    doc: set[int] = set()
+    for node in ast.walk(ast.parse(src)):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+                doc.update(range(first.lineno, first.end_lineno + 1))
+    return sum(1 for i, line in enumerate(src.splitlines(), 1)
+               if i not in doc and line.strip() and not line.lstrip().startswith("#"))
+
+
+CORE_CAP = 2500  # issue 13: the core holds contracts and machinery; method code lives above it
+
+
+def test_the_core_stays_thin():
+    n = sum(_code_lines(p) for p in (ROOT / "avos_core").rglob("*.py"))
+    assert n <= CORE_CAP, (f"avos_core has {n} lines of code (cloc's count), over its cap of {CORE_CAP}: "
+                           "code that a method or a few plugins need belongs in avos_nav or the plugin")
