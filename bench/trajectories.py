@@ -45,13 +45,20 @@ def digest(rec: dict) -> str:
     return hashlib.sha256(json.dumps(kept, sort_keys=True, allow_nan=True).encode()).hexdigest()
 
 
-def run_agent(agent: str, overrides: list[str]) -> dict[str, str]:
-    from avos_core import cli, config, plugins, runner
+def compose(overrides: list[str]):
+    """The run config `avos OVERRIDES` would compose (plugins loaded, schemas stored)."""
+    from avos_core import cli, config, plugins
 
     os.environ.setdefault("LITELLM_LOCAL_MODEL_COST_MAP", "True")
     plugins.load_plugins()
     config.store_schemas()
-    cfg = cli._compose([f"agent={agent}", "llm=offline", "segmenter=gt", "runner.progress=false", "dataset.progress=false",
+    return cli._compose(overrides)
+
+
+def run_agent(agent: str, overrides: list[str]) -> dict[str, str]:
+    from avos_core import runner
+
+    cfg = compose([f"agent={agent}", "llm=offline", "segmenter=gt", "runner.progress=false", "dataset.progress=false",
                         *overrides])
     if str(cfg.llm.get("name", "")) != "offline":
         raise SystemExit(f"{agent}: llm {cfg.llm.get('name')!r} is not the offline reasoner")
@@ -65,11 +72,9 @@ def run_agent(agent: str, overrides: list[str]) -> dict[str, str]:
 
 def pinned_cache(bench_dir: str, overrides: list[str]) -> str:
     """A cache dir in which the default benchmark's current key names `bench_dir`."""
-    from avos_core import cli, plugins
     from avos_plugins.citysim.benchmark.dataset import cache_key
 
-    plugins.load_plugins()
-    d = cli._compose(overrides).dataset
+    d = compose(overrides).dataset
     tmp = tempfile.mkdtemp(prefix="avos-pinned-")
     os.symlink(Path(bench_dir).resolve(), Path(tmp) / cache_key(d.size, d.subset, d.seed, list(d.scenes)))
     return tmp
@@ -106,11 +111,9 @@ def main() -> None:
     overrides = [f"dataset.sample={a.sample}", f"dataset.sample_seed={a.sample_seed}", *extra]
     if a.benchmark:
         overrides.append(f"dataset.cache_dir={pinned_cache(a.benchmark, overrides)}")
-    from avos_core import cli, plugins
     from avos_core.config import build
 
-    plugins.load_plugins()
-    bench = build("dataset", cli._compose(overrides).dataset, "dataset").path()  # generated here, once, if not cached
+    bench = build("dataset", compose(overrides).dataset, "dataset").path()  # generated here, once, if not cached
     print(f"benchmark: {Path(bench).resolve().parent}")
     agents = [x for x in a.agents.split(",") if x] or agent_names()
     out: dict[str, dict[str, str]] = {}
