@@ -52,7 +52,7 @@ def compose(overrides: list[str]):
     os.environ.setdefault("LITELLM_LOCAL_MODEL_COST_MAP", "True")
     plugins.load_plugins()
     config.store_schemas()
-    return cli._compose(overrides)
+    return cli._compose(cli.complete_overrides(overrides))
 
 
 def run_agent(agent: str, overrides: list[str]) -> dict[str, str]:
