@@ -153,3 +153,50 @@ def test_planning_follows_the_appendix_rule_deterministically(llm):
 def test_bad_offline_config_is_one_line(llm):
     with pytest.raises(AvosError, match="default_action"):
         OfflineLLM(OfflineConfig(default_action="dance"))
+
+
+def test_an_approach_never_turns_away_from_what_it_sees_ahead(llm):
+    target, _ = scene_with((200, 30, 30))
+    red, mask = scene_with((200, 30, 30))
+    cand = Candidate((40, 30, 80, 70), "car", 0.9, 61.0, mask, (60.0, 12.0, 0.0))
+    # no translation is feasible: turning toward a place in view only swings back next step
+    turns = (Action.TURN_LEFT, Action.TURN_RIGHT)
+    a = llm.ask(PlanningQuery("a red car", red, turns, target, "vehicle", None, None, [cand], "stop", "t", 0), Counter())
+    assert a.source != "approach"
+    # the onward moves the planner offers exclude undoing the last move: Go Left was just undone
+    feasible = (Action.GO_FORWARD, Action.GO_LEFT, Action.TURN_LEFT)
+    q = PlanningQuery("a red car", red, feasible, target, "vehicle", None, None, [cand], "stop", "t", 0,
+                      onward=(Action.GO_LEFT, Action.TURN_LEFT))
+    assert llm.ask(q, Counter()).action is Action.GO_LEFT
+
+
+def test_a_far_building_is_only_ruled_out_for_being_too_tall(llm):
+    def building(height, d):
+        return Candidate((0, 0, 10, 10), "building", 1.0, d, None, (d, 0.0, 0.0), height)
+
+    text = "A light blue building with 4 floors"
+    # 66 m off, nearer roofs hide its base: 6 of its 14 m show, which says nothing against it
+    assert llm.floors_agreement(text, building(6.0, 66.0)) == 1.0
+    assert llm.floors_agreement(text, building(40.0, 66.0)) == 0.0  # taller than 4 floors from anywhere
+    assert llm.floors_agreement(text, building(6.0, 12.0)) == 0.0  # up close the whole height counts
+    strict = OfflineLLM(OfflineConfig(far_shorter_ok=False))
+    assert strict.floors_agreement(text, building(6.0, 66.0)) == 0.0
+
+
+def test_a_building_cut_off_by_the_view_is_ruled_out_when_its_visible_part_is_too_tall(llm):
+    def cut(rows, ahead, slant=0):  # the top of the view cuts it off: height unknown, only a lower bound
+        mask = np.zeros((480, 640), bool)
+        mask[:rows, 100:300] = True
+        if slant:  # an oblique facade: its nearest columns are the tallest in pixels
+            mask[:480, 100:100 + slant] = True
+        return Candidate((100, 0, 300, 480 if slant else rows), "building", 1.0, ahead, mask, (ahead, 0.0, 0.0), None)
+
+    text = "A grey building with 4 floors"  # 14 m, ruled out above 14 x 1.35 = 18.9 m
+    assert llm.floors_agreement(text, cut(480, 16.0)) == 0.0  # 480 px at 16 m: at least 24 m in view
+    assert llm.floors_agreement(text, cut(300, 16.0)) == 1.0  # 15 m in view: could be the 4 floors
+    assert llm.floors_agreement(text, cut(300, 16.0, slant=40)) == 1.0  # the median column decides, not the box
+    assert OfflineLLM(OfflineConfig(cut_height_margin=0)).floors_agreement(text, cut(480, 16.0)) == 1.0
+    below = np.zeros((480, 640), bool)
+    below[20:, 100:300] = True  # cut at the bottom only: its rows may be a roof seen from above
+    roof = Candidate((100, 20, 300, 480), "building", 1.0, 16.0, below, (16.0, 0.0, 0.0), None)
+    assert llm.floors_agreement(text, roof) == 1.0

@@ -73,3 +73,42 @@ def test_a_named_target_is_identified_only_where_its_name_reads():
     assert not ok2 and conf2 < llm.cfg.identify_threshold  # same colours, other lettering: counter-evidence
     _, plain, _ = OfflineLLM(OfflineConfig(ocr=False)).identify(target, wrong, text, "sign", [cand2])
     assert conf2 == pytest.approx(plain * llm.cfg.name_mismatch)  # the colour score, cut by the wrong lettering
+
+
+@pytest.mark.parametrize("text, classes", [
+    ("A silver building with 10 floors next to Star Grill", {"shop", "signboard"}),
+    ("A red poster on the Royal Mansion", {"building"}),
+    ("A white building with 4 floors next to the Real Estate billboard", set()),  # the phrase names its class
+    ("A silver building with 12 floors next to the red sign reading ENTRANCE", set()),
+    ("A bakery named Willow Bakery with a purple signboard", set()),  # its own name, not a neighbour's
+])
+def test_a_neighbour_named_without_its_class_is_looked_for(text, classes):
+    from avos_plugins.offline_llm.text import named_neighbour_classes
+
+    assert named_neighbour_classes(text) == classes
+    llm = OfflineLLM(OfflineConfig())
+    for c in classes:  # mentioned: detected and attractive like any class the text names
+        assert llm.relatedness(c, text, "facility") == pytest.approx(llm.cfg.mention_attraction)
+
+
+def test_a_named_neighbour_read_from_afar_is_flown_to():
+    from avos_core.types import Action
+    from avos_plugins.prpsearcher.queries import PlanningQuery
+
+    llm = OfflineLLM(OfflineConfig())
+    text = "A red fire hydrant next to Happy Exchange"
+    view, _ = _view_with(sign("HAPPY EXCHANGE"))
+    mask = np.zeros((480, 640), bool)
+    mask[200:270, 140:500] = True
+    far = Candidate((140, 200, 500, 270), "signboard", 1.0, 45.0, mask, (45.0, 0.0, 0.0), None, 8.0)
+    feasible = (Action.GO_FORWARD, Action.TURN_LEFT, Action.GO_UP)
+    assert llm.landmark(view, text, [far]) == 0
+    q = PlanningQuery(text, view, feasible, None, "facility", None, None, [far], "stop", "t", 5)
+    a = llm.ask(q, Counter())
+    assert (a.action, a.source, a.candidate) == (Action.GO_FORWARD, "landmark", 0)
+    other, _ = _view_with(sign("CITY BANK"))
+    assert llm.landmark(other, text, [far]) == -1  # other lettering: no landmark
+    near = Candidate(far.box, "signboard", 1.0, 10.0, mask, (10.0, 0.0, 0.0), None, 8.0)
+    assert llm.landmark(view, text, [near]) == -1  # already beside it: the view decides, nothing to fly to
+    assert OfflineLLM(OfflineConfig(landmarks=False)).landmark(view, text, [far]) == -1
+

@@ -47,6 +47,8 @@ class OfflineConfig:
     text_colour_share: float = 0.12  # share of a region in a named colour that counts as full agreement
     storey_height: float = 3.5  # metres per floor, to check "a building with N floors" against a region's height
     storey_tolerance: float = 0.35  # relative height error at which the floor check rejects a building
+    cut_height_margin: float = 1.0  # a building cut off by the image edge whose part in view exceeds its floors' height x (1 + storey_tolerance) x this is ruled out; 0: off
+    far_shorter_ok: bool = True  # beyond confirm_distance a building that looks shorter than its floors is not ruled out (nearer roofs hide its base)
     default_action: str = one_of("forward", DEFAULT_ACTIONS)  # when no advice is taken: forward (Go Forward if feasible) or random
     mention_attraction: float = 0.8  # attraction of a class the target text mentions ("next to the wall")
     look_alike_attraction: float = 0.6  # attraction of a class that looks like the target's from afar
@@ -61,6 +63,8 @@ class OfflineConfig:
     name_score: float = 0.9  # score of a candidate showing the target's name
     unread_threshold: float = 0.85  # score a named target needs when its name was not read on it (out of view, too small)
     name_mismatch: float = 0.1  # factor on a candidate showing other lettering than the target's name
+    landmarks: bool = True  # read lettered candidates for the neighbours the text names ("next to Metro Pharmacy") and fly to one read (with `ocr`)
+    landmark_per_view: int = 2  # lettered candidates read per view for a named neighbour, largest first
 
     def validate(self) -> None:
         if not 0.0 < self.target_crop <= 1.0:
@@ -142,6 +146,9 @@ class OfflineLLM(LLM):
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any]) -> int:
         return self.decisions.sighting(target_image, view, text, category, candidates)
+
+    def landmark(self, view: np.ndarray, text: str, candidates: Sequence[Any]) -> int:
+        return self.decisions.landmark(view, text, candidates)
 
     def rng(self, *keys: Any) -> np.random.Generator:
         return self.decisions.rng(*keys)

@@ -15,7 +15,7 @@ from avos_core.types import Action
 from avos_plugins.offline_llm import commonsense as CS
 from avos_plugins.offline_llm.matching import ImageMatcher
 from avos_plugins.offline_llm.ocr import TextReader, name_match, squash
-from avos_plugins.offline_llm.text import canonical, floors_named, look_alikes, own_name, target_class
+from avos_plugins.offline_llm.text import LETTERED, canonical, context_names, floors_named, look_alikes, own_name, target_class
 
 
 class Decisions:
@@ -38,13 +38,41 @@ class Decisions:
 
     def floors_agreement(self, text: str, candidate: Any) -> float:
         """1 unless the text gives the floors of a building and the candidate's whole height is in
-        view: then how close that height is to floors x `storey_height` (0 beyond the tolerance)."""
+        view: then how close that height is to floors x `storey_height` (0 beyond the tolerance);
+        with `far_shorter_ok`, a building beyond `confirm_distance` is only checked for being too tall."""
         floors = floors_named(text)
         h = getattr(candidate, "height", None)
-        if floors is None or h is None or canonical(candidate.label) != "building":
+        if floors is None or canonical(candidate.label) != "building":
             return 1.0
         want = floors * self.cfg.storey_height
+        if h is None:
+            return self._cut_agreement(candidate, want)
+        d = self.centre_range(candidate)
+        if h < want and self.cfg.far_shorter_ok and d is not None and d > self.cfg.confirm_distance:
+            # from afar nearer roofs hide a building's base, so it looks shorter than it is (measured:
+            # a 4-floor target 66 m off showed 4 to 8 of its 14 m); only a taller one is ruled out
+            return 1.0
         return float(max(0.0, 1.0 - abs(h - want) / (self.cfg.storey_tolerance * want)))
+
+    def _cut_agreement(self, candidate: Any, want: float) -> float:
+        """A building the top of the view cuts off is at least as tall as the part in view: 0 when that
+        part (its mask's median column at its median depth, for a level camera with the sensors'
+        90 degree horizontal field of view: f = width / 2) is taller than the floors allow
+        (x (1 + `storey_tolerance`) x `cut_height_margin`); else 1."""
+        margin = self.cfg.cut_height_margin
+        mask, offset = getattr(candidate, "mask", None), getattr(candidate, "offset", None)
+        if margin <= 0 or mask is None or offset is None or offset[0] <= 0 or candidate.box[1] > 0:
+            # only a building the top of the view cuts rises above the camera: one cut at the bottom
+            # may show its roof from above, whose rows are depth, not height
+            return 1.0
+        # the median column of the mask, not the box: an oblique facade's nearest column is the
+        # tallest in pixels and would overstate the height at the median depth
+        cols = np.count_nonzero(mask, axis=0)
+        cols = cols[cols > 0]
+        if len(cols) == 0:
+            return 1.0
+        seen = float(np.median(cols)) * offset[0] / (0.5 * mask.shape[1])
+        return 0.0 if seen > want * (1.0 + self.cfg.storey_tolerance) * margin else 1.0
 
     @staticmethod
     def centre_range(c: Any) -> Optional[float]:
@@ -130,15 +158,39 @@ class Decisions:
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any]) -> int:
-        """Index of the candidate beyond `confirm_distance` that looks like the target (score over
+        """Index of the candidate beyond `confirm_distance`, with a range, that looks like the target (score over
         `sight_threshold`), -1 when none: what a model would fly closer to before confirming."""
         def judged(i: int) -> bool:  # in confirmation range and not identified: flying to it shows nothing new
             d = self.centre_range(candidates[i])
             return d is not None and d <= self.cfg.confirm_distance
 
+        # a region beyond the depth sensor has no offset to fly along: were it ranked, it would
+        # hide a nearer one that can be approached
         scored = [(score, i) for i, score in self.scored(target_image, view, text, category, candidates)
-                  if score >= self.cfg.sight_threshold and not judged(i)]
+                  if score >= self.cfg.sight_threshold and not judged(i) and candidates[i].offset is not None]
         return max(scored)[1] if scored else -1
+
+    def landmark(self, view: np.ndarray, text: str, candidates: Sequence[Any]) -> int:
+        """Index of a candidate beyond `confirm_distance` whose lettering reads as a neighbour the
+        text names ("next to Metro Pharmacy"), -1 when none: the target stands beside it, so a
+        model that reads the name flies there. The `landmark_per_view` largest lettered candidates
+        in `ocr_range` are read."""
+        cfg = self.cfg
+        names = context_names(text) if cfg.ocr and cfg.landmarks else []
+        if not names:
+            return -1
+        legible = []
+        for i, c in enumerate(candidates):
+            d = self.centre_range(c)
+            h = c.box[3] - c.box[1]
+            if canonical(c.label) in LETTERED and d is not None and cfg.confirm_distance < d <= cfg.ocr_range \
+                    and h >= cfg.ocr_min_height:
+                legible.append((-h * (c.box[2] - c.box[0]), i))
+        for _, i in sorted(legible)[: cfg.landmark_per_view]:
+            lines = [t for t, _ in self.reader.read(view, candidates[i].box)]
+            if any(name_match(t, n) >= cfg.name_match for t in lines for n in names):
+                return i
+        return -1
 
     def rng(self, *keys: Any) -> np.random.Generator:
         """A Generator seeded from the configured seed and `keys` (never from call order)."""

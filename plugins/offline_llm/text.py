@@ -86,7 +86,7 @@ class TextRules:
             return self.cfg.unrelated_attraction
         if c == target:
             return 1.0
-        mentioned = {k for _, k in classes_in(text)} - {target}
+        mentioned = ({k for _, k in classes_in(text)} | named_neighbour_classes(text)) - {target}
         score = self.cfg.unrelated_attraction
         if c in mentioned:
             score = max(score, self.cfg.mention_attraction)
@@ -138,3 +138,26 @@ def context_names(text: str) -> list[str]:
     own = own_name(text)
     out = [m.group(1) for m in _CONTEXT_NAME.finditer(text) if m.group(1) != own]
     return [n for n in dict.fromkeys(out) if len(n.replace(" ", "")) >= 3]
+
+
+# What carries a proper name in a city: a neighbour named without its class ("next to Star Grill",
+# "on the Royal Mansion") is a shop front, its signboard or a named building.
+LETTERED = ("shop", "signboard", "sign", "billboard", "poster", "building")
+_NAMED_NEIGHBOUR = ("shop", "signboard")
+
+
+def named_neighbour_classes(text: str) -> set[str]:
+    """Classes a neighbour named without its class probably is ("next to Happy Exchange": a shop
+    and its signboard; "on the Royal Mansion": a building), so that they are looked for; empty
+    when the phrase gives the neighbour's class ("the Smart Tv billboard", "the sign reading EXIT")."""
+    out: set[str] = set()
+    own = own_name(text)
+    for m in _CONTEXT_NAME.finditer(text):
+        name = m.group(1)
+        if name == own or len(name.replace(" ", "")) < 3:
+            continue
+        after = text[m.end():].split()[:1]
+        if classes_in(m.group(0)) or (after and classes_in(after[0])):
+            continue
+        out |= {"building"} if m.group(0).startswith("on ") else set(_NAMED_NEIGHBOUR)
+    return out

@@ -394,13 +394,13 @@ class PRPPlanner(Planner):
         q = PlanningQuery(self.task.target_text, obs.rgb, tuple(feasible), memory.target_image, self.task.category,
                           exploit, explore, candidates, self.cfg.fallback,
                           self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z, pursuit,
-                          self.cfg.max_depression)
+                          self.cfg.max_depression, tuple(self._onward(obs, memory, feasible)))
         answer = self.llm.ask(q, memory.counters)
-        if self.cfg.initial_scan and memory.step < 3 and answer.source not in ("identified", "approach") \
+        if self.cfg.initial_scan and memory.step < 3 and answer.source not in ("identified", "approach", "landmark") \
                 and Action.TURN_LEFT in feasible:
             # the advice rests on what one view showed; three turns show the other three ways first
             answer = PlanAnswer(Action.TURN_LEFT, False, "scan")
-        if self.cfg.pursue and answer.source == "approach" and 0 <= answer.candidate < len(candidates) \
+        if self.cfg.pursue and answer.source in ("approach", "landmark") and 0 <= answer.candidate < len(candidates) \
                 and candidates[answer.candidate].offset is not None:
             memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].offset), 0
         memory.counters[f"chose_{answer.source}"] += 1

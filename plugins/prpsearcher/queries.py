@@ -27,7 +27,7 @@ class PlanAnswer:
 
     action: Action
     identified: bool = False
-    source: str = "model"  # model, exploitation, exploration, default, identified, fallback, approach, pursuit
+    source: str = "model"  # model, exploitation, exploration, default, identified, fallback, approach, landmark, pursuit
     candidate: int = -1  # the candidate the answer flies toward ("approach"), -1 when none
 
 
@@ -109,6 +109,7 @@ class PlanningQuery(Query):
     step_z: float = 5.0  # the scene's vertical move, metres
     pursuit: Optional[Advice] = None  # the move toward a candidate sighted at an earlier step, while it is pursued
     max_depression: Optional[float] = 30.0  # degrees below the horizon past which an approach descends first (planner's setting)
+    onward: tuple[Action, ...] = ()  # feasible moves that neither undo the last move nor return to a recent pose (empty: all feasible)
 
     @property
     def actions(self) -> tuple[Action, ...]:
@@ -183,15 +184,33 @@ class PlanningQuery(Query):
             return PlanAnswer(Action.STOP, True, "identified")
         seen = kit.sighting(self.target_image, self.view, self.target_text, self.category, self.candidates)
         if seen >= 0 and self.candidates[seen].offset is not None and self.feasible:
-            move = action_toward_offset(self.candidates[seen].offset, list(self.feasible), self.step_x, self.step_z,
-                                        self.max_depression)  # the level camera loses what lies steeply below
-            if move in (Action.TURN_LEFT, Action.TURN_RIGHT) and abs(self.candidates[seen].offset[1]) < self.candidates[seen].offset[0]:
+            offset = self.candidates[seen].offset
+            turns = (Action.TURN_LEFT, Action.TURN_RIGHT)
+            # the level camera loses what lies steeply below: descend first (max_depression)
+            move = action_toward_offset(offset, list(self.feasible), self.step_x, self.step_z, self.max_depression)
+            if move in turns and abs(offset[1]) < offset[0]:
                 # in front, and no move gets nearer: turning away would lose it, so judge it from here
                 if kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates, closer=False)[0]:
                     return PlanAnswer(Action.STOP, True, "identified")
-            return PlanAnswer(move, False, "approach", seen)
+                move = None  # a turn would only swing back at the next step: search on instead
+            elif self.onward:
+                # prefer moves that neither undo the last one nor revisit a pose (else it alternates
+                # Go Left / Go Right beside a place it cannot reach); a nearer move beats neither
+                onward = action_toward_offset(offset, list(self.onward), self.step_x, self.step_z, self.max_depression)
+                if onward not in turns or move in turns:
+                    move = onward
+            if move is not None:
+                return PlanAnswer(move, False, "approach", seen)
         if self.pursuit is not None:
             return PlanAnswer(self.pursuit.action, False, "pursuit")
+        landmark = getattr(kit, "landmark", None)  # a kit without it (an older or third-party one) reads no names
+        mark = landmark(self.view, self.target_text, self.candidates) if landmark is not None else -1
+        if mark >= 0 and self.candidates[mark].offset is not None and self.feasible:
+            # a neighbour the text names, read far off: the target stands beside it
+            move = action_toward_offset(self.candidates[mark].offset, list(self.onward or self.feasible), self.step_x,
+                                        self.step_z, self.max_depression)
+            if move not in (Action.TURN_LEFT, Action.TURN_RIGHT):
+                return PlanAnswer(move, False, "landmark", mark)
         rng = kit.rng(self.kind, self.task_id, self.step)
         if self.exploitation is not None and rng.random() < self.exploitation.probability:
             return PlanAnswer(self.exploitation.action, False, "exploitation")
