@@ -46,7 +46,6 @@ class PlannerConfig:
     fallback: str = one_of("exploitation", FALLBACKS)  # answer after failed re-asks: exploitation = the advice (then Go Forward), exploration, forward, stop
     goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped (also after 2 back-and-forth advices)
     revisit_window: int = 16  # exploitation never advises a move back to a pose of this many last steps (0: off)
-    goal_keep_share: float = 0.0  # > 0: exploitation keeps the cluster nearest its last goal while it holds at least this share of the largest cluster's cells (0: always the largest, the paper's rule)
     dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
     initial_scan: bool = True  # turn to look all four ways in the first three steps (unless the target is sighted): a person's first move
     pursue: bool = True  # keep flying toward a candidate the answer approached until it is confirmed or ruled out
@@ -313,21 +312,7 @@ class PRPPlanner(Planner):
         else:
             labels = np.full(len(coarse), -1)
         if np.any(labels >= 0):
-            sizes = np.bincount(labels[labels >= 0], weights=weight[labels >= 0])
-            big = sizes.argmax()
-            if self.cfg.goal_keep_share > 0 and memory.goal is not None and len(sizes) > 1:
-                # keep chasing the cluster nearest the last goal while it is not much smaller than
-                # the largest: two clusters of about the same size otherwise swap as the map grows
-                # and the UAV zig-zags between them
-                fine = labels[inverse]
-                ok = fine >= 0
-                centres = cog.grid.center(cells[ok])
-                n = np.bincount(fine[ok], minlength=len(sizes)).astype(np.float64)
-                mean = np.stack([np.bincount(fine[ok], weights=centres[:, k], minlength=len(sizes)) for k in range(3)],
-                                axis=1) / np.maximum(n, 1.0)[:, None]
-                near = int(np.argmin(np.linalg.norm(mean - memory.goal, axis=1) + np.where(n > 0, 0.0, np.inf)))
-                if sizes[near] >= self.cfg.goal_keep_share * sizes[big]:
-                    big = near
+            big = np.bincount(labels[labels >= 0], weights=weight[labels >= 0]).argmax()
             members = labels[inverse] == big
         else:
             members = np.ones(len(idx), bool)
