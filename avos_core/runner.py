@@ -260,7 +260,19 @@ def init_worker(cfg_yaml: str, run_dir: str, direct: list[tuple[str, str]], path
         if name not in {i.name for i in plugins.plugins()}:
             plugins.register_plugin(importlib.import_module(module), name)
     _one_blas_thread()
+    _exit_with_parent(os.getppid())
     _worker = Worker.create(OmegaConf.create(cfg_yaml), Path(run_dir))
+
+
+def _exit_with_parent(parent: int) -> None:
+    """End this worker when the process that started it is gone: a driver killed by SIGTERM (a
+    scheduler's pre-emption, `kill`) otherwise leaves its workers flying episodes no one records."""
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="avos-parent-watch", daemon=True).start()
 
 
 def run_worker(tasks: list[Task]) -> list[dict[str, Any]]:

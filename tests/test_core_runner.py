@@ -4,6 +4,7 @@ import os
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 
@@ -56,6 +57,45 @@ def test_resume_after_sigkill_runs_each_episode_once(boxes_tasks, tmp_path):
     ids = [r["task_id"] for r in after]
     assert sorted(ids) == [str(i) for i in range(1, 7)] and len(ids) == len(set(ids))
     assert after[: len(before)] == before  # finished episodes are kept as they were
+
+
+def _stat(pid: int) -> list[str]:
+    """state, ppid, ... of a process from /proc (empty when it is gone)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return []
+
+
+def _alive(pid: int) -> bool:
+    return bool(_stat(pid)) and _stat(pid)[0] != "Z"
+
+
+def _children(pid: int) -> list[int]:
+    return [int(p.name) for p in Path("/proc").glob("[0-9]*") if _stat(int(p.name))[1:2] == [str(pid)] and _alive(int(p.name))]
+
+
+def test_workers_end_when_their_driver_is_killed(boxes_tasks, tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ, AVOS_TEST_TASKS=str(boxes_tasks))
+    env.pop("AVOS_LOAD_PLUGINS", None)
+    args = [*BOXES_ARGS, "simulator.delay_s=0.2", "runner.workers=2", f"hydra.run.dir={out}"]
+    proc = subprocess.Popen(avos_cmd(*args), cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    results = out / "results.jsonl"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (results.exists() and read_jsonl(results)):
+        time.sleep(0.05)
+    workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes().decode(errors="replace")]
+    assert len(workers) == 2, workers
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 20
+    while time.time() < deadline and any(_alive(w) for w in workers):
+        time.sleep(0.1)
+    alive = [w for w in workers if _alive(w)]
+    for w in alive:
+        os.kill(w, signal.SIGKILL)
+    assert not alive, f"workers {alive} outlived their driver"
 
 
 def test_different_config_in_same_run_dir_is_refused(boxes_tasks, tmp_path):
