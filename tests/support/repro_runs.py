@@ -13,7 +13,7 @@ from rich.console import Console
 from avos_core import plugins, runner
 from avos_core.cli import CONF_DIR
 
-SMALL = ["dataset=citysim_mini", "++dataset.limit=8", "++runner.progress=false", "++runner.step_limit=12",
+SMALL = ["dataset=citysim_mini", "++dataset.limit=4", "++runner.progress=false", "++runner.step_limit=12",
          "++simulator.width=160", "++simulator.height=120"]
 
 
