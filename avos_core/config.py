@@ -135,6 +135,10 @@ def build_agent(cfg: DictConfig, llm: Optional[LLM], segmenter: Optional[Segment
     for stage in ("perceiver", "reasoner", "planner"):
         if stage not in agent_cfg:
             raise AvosError(f"config agent.{stage} is missing (use `name: none` for a stage the agent does not need)")
+    extra = sorted(set(agent_cfg) - {"name", "perceiver", "reasoner", "planner"})
+    if extra:
+        # an option put one level off (agent.llm.x for llm.x) would otherwise be ignored in silence
+        raise AvosError(f"invalid config agent.{extra[0]}: not an agent key (valid keys: name, perceiver, reasoner, planner)")
     use = SegmenterUse(segmenter) if segmenter is not None else None  # one per agent: its calls are its own
     stages: list[Stage] = [
         build(stage, agent_cfg[stage], f"agent.{stage}", llm=llm, segmenter=use)

@@ -44,14 +44,27 @@ def in_bounds_moves(pose: Pose, scene: SceneInfo) -> list[Action]:
 
 
 def action_toward_offset(offset: tuple[float, float, float], feasible: list[Action], step_x: float,
-                         step_z: float, max_depression: float | None = None) -> Action:
+                         step_z: float, max_depression: float | None = None,
+                         fov: tuple[float, float] | None = None) -> Action:
     """`action_toward` for a goal given as (ahead, left, up) metres from the UAV (a candidate's offset)."""
     scene = SceneInfo("offset", -np.inf, np.inf, -np.inf, np.inf, -np.inf, np.inf, step_x=step_x, step_z=step_z)
-    return action_toward(Pose(0.0, 0.0, 0.0), np.asarray(offset, float), scene, list(feasible), max_depression)
+    return action_toward(Pose(0.0, 0.0, 0.0), np.asarray(offset, float), scene, list(feasible), max_depression, fov)
+
+
+def in_view(pose: Pose, goal: np.ndarray, fov: tuple[float, float], margin: float = 5.0) -> bool:
+    """Whether `goal` lies inside the level camera's field of view at `pose`: (half horizontal,
+    half vertical) angles in degrees, less `margin` so that an object's centre keeps some of it in view."""
+    delta = np.asarray(goal, float) - pose.position
+    horiz = float(np.hypot(delta[0], delta[1]))
+    if horiz < 1e-6:
+        return False
+    bearing = normalize_yaw(np.degrees(np.arctan2(delta[1], delta[0])) - pose.yaw)
+    elevation = np.degrees(np.arctan2(delta[2], horiz))
+    return abs(bearing) <= fov[0] - margin and abs(elevation) <= fov[1] - margin
 
 
 def action_toward(pose: Pose, goal: np.ndarray, scene: SceneInfo, candidates: list[Action] | None = None,
-                  max_depression: float | None = None) -> Action:
+                  max_depression: float | None = None, fov: tuple[float, float] | None = None) -> Action:
     """The move that best approaches `goal`: turn when it lies behind, climb or descend to its height.
 
     Among translations (forward, left, right, up, down) the one that most reduces the distance
@@ -59,6 +72,9 @@ def action_toward(pose: Pose, goal: np.ndarray, scene: SceneInfo, candidates: li
     turn toward it is preferred so that the camera can see where the UAV is going. With
     `max_depression` (degrees), a goal lying farther below the horizon than that is descended to
     first: the camera looks level, so flying on would drop it out of the bottom of the view.
+    With `fov` (see `in_view`), a goal in view now is approached by the best move that keeps it
+    in view when there is one: flying past an object near by (over it, beside it) loses it, and
+    the view, not the memory of where it was, is what confirms it.
     """
     cands = candidates if candidates is not None else in_bounds_moves(pose, scene)
     if not cands:
@@ -74,11 +90,19 @@ def action_toward(pose: Pose, goal: np.ndarray, scene: SceneInfo, candidates: li
             turn = Action.TURN_LEFT if bearing > 0 else Action.TURN_RIGHT
             if turn in cands:
                 return turn
-    best, best_d = None, float(np.linalg.norm(delta))
+    nearer = []
     for a in cands:
         if a in (Action.TURN_LEFT, Action.TURN_RIGHT):
             continue
-        d = float(np.linalg.norm(np.asarray(goal, float) - predict(pose, a, scene).position))
+        after = predict(pose, a, scene)
+        d = float(np.linalg.norm(np.asarray(goal, float) - after.position))
+        if d < float(np.linalg.norm(delta)) - 1e-9:
+            nearer.append((d, a, after))
+    if fov is not None and in_view(pose, goal, fov):
+        kept = [n for n in nearer if in_view(n[2], goal, fov)]
+        nearer = kept or nearer
+    best, best_d = None, float(np.linalg.norm(delta))
+    for d, a, _ in nearer:
         if d < best_d - 1e-9:
             best, best_d = a, d
     if best is not None:

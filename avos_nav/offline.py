@@ -29,9 +29,11 @@ class OfflineKit(Protocol):
     - ``target_like(label, text, category)``: whether a detected label is the target's class or a look-alike
     - ``default_action(feasible, rng)``: the documented action when no advice is taken
     - ``rng(*keys)``: a numpy Generator seeded from the configured seed and the keys
+    - ``inspiration``: the probability that an answer follows exploration advice the prompt carries
     """
 
     vocabulary: Sequence[str]
+    inspiration: float
 
     def target_class(self, text: str, category: Optional[str]) -> Optional[str]: ...
 

@@ -262,3 +262,11 @@ def test_fallback_share_rule(monkeypatch):
     assert _mostly_fallbacks({"llm_calls": 10, "llm_fallbacks": 6}, rc).startswith("FallbackShareExceeded: 6 of 10")
     assert _mostly_fallbacks({}, rc) is None
     assert _mostly_fallbacks({"llm_calls": 10, "llm_fallbacks": 10}, RunnerConfig(max_fallback_share=None)) is None
+
+
+def test_an_option_one_level_off_is_refused(tmp_path, boxes_tasks):
+    """`agent.llm.x` for `llm.x` composes (Hydra appends the key) and used to be ignored in silence."""
+    p = run_avos(*BOXES_ARGS, "+agent.llm.inspiration=1", f"hydra.run.dir={tmp_path / 'run'}", tasks=boxes_tasks)
+    msg = one_line_error(p)
+    assert "agent.llm" in msg and "perceiver, reasoner, planner" in msg
+    assert not (tmp_path / "run" / "results.jsonl").exists()

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from avos_nav.geometry import region_geometry
-from avos_nav.motion import action_toward_offset
+from avos_nav.motion import action_toward_offset, in_view
 from avos_core.types import Action, Intrinsics, Pose
 
 
@@ -36,3 +36,20 @@ def test_action_toward_an_offset():
     assert action_toward_offset((2.0, -25.0, 0.0), moves, 10.0, 5.0) is Action.GO_RIGHT
     assert action_toward_offset((0.0, 0.0, -20.0), moves, 10.0, 5.0) is Action.GO_DOWN
     assert action_toward_offset((-30.0, 1.0, 0.0), moves, 10.0, 5.0) is Action.TURN_LEFT  # behind: turn to see it
+
+
+def test_an_approach_keeps_what_it_sees_in_view():
+    moves = [a for a in Action.moves() if a is not Action.STOP]
+    fov = (45.0, 36.87)  # the CityAVOS camera: 90 x 73.7 degrees
+    # 17 m ahead and 9 m below: Go Forward gets nearest but flies over it (out of the bottom of the view)
+    assert action_toward_offset((17.0, 0.0, -9.0), moves, 10.0, 5.0) is Action.GO_FORWARD
+    assert action_toward_offset((17.0, 0.0, -9.0), moves, 10.0, 5.0, fov=fov) is Action.GO_DOWN
+    # 20 m ahead, 14 m to the left: Go Forward leaves it beside the UAV, Go Left keeps it ahead
+    assert action_toward_offset((20.0, 14.0, 0.0), moves, 10.0, 5.0) is Action.GO_FORWARD
+    assert action_toward_offset((20.0, 14.0, 0.0), moves, 10.0, 5.0, fov=fov) is Action.GO_LEFT
+    # far ahead, every move that gets nearer keeps it in view: the nearest still wins
+    assert action_toward_offset((60.0, 5.0, -5.0), moves, 10.0, 5.0, fov=fov) is Action.GO_FORWARD
+    # out of view already (behind): nothing to keep, the plain rule
+    assert action_toward_offset((-30.0, 1.0, 0.0), moves, 10.0, 5.0, fov=fov) is Action.TURN_LEFT
+    assert in_view(Pose(0.0, 0.0, 0.0), np.array([20.0, 0.0, -5.0]), fov)
+    assert not in_view(Pose(0.0, 0.0, 0.0), np.array([5.0, 0.0, -9.0]), fov)

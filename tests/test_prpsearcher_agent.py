@@ -12,7 +12,7 @@ from avos_core import plugins
 from avos_core.errors import AvosError
 from avos_core.runner import Worker, run_episode
 from avos_core.tasks import load_task_file
-from avos_core.types import Pose, Task
+from avos_core.types import Action, Pose, Task
 from avos_plugins.gt_segmenter import GtConfig, GtSegmenter
 
 SCENE = avos_testkit.SceneInfo("b1", -50, 50, -50, 50, 1, 30, step_x=10, step_z=5)
@@ -139,3 +139,41 @@ def test_bad_planner_options_fail_on_one_line(tmp_path, monkeypatch):
         worker(red_car_tasks(tmp_path), monkeypatch, "agent.planner.attenuation=sideways")
     with pytest.raises(AvosError, match="prompt_mode"):
         worker(red_car_tasks(tmp_path), monkeypatch, "agent.perceiver.prompt_mode=guess")
+
+
+def test_a_pursuit_the_view_no_longer_supports_is_ruled_out(tmp_path, monkeypatch):
+    """The answer approached the red car at the first step, then (a stand-in for a reasoner that no
+    longer sees the target there) only continues the pursuit: views that show the pursued place
+    and sight nothing there end it after `pursuit_misses` of them; with 0 only reach or patience do."""
+    from avos_plugins.prpsearcher.queries import PlanAnswer
+
+    tasks = red_car_tasks(tmp_path)
+
+    def flown(*overrides):
+        w = worker(tasks, monkeypatch, "+agent.planner.initial_scan=false", "runner.step_limit=6", *overrides)
+        sim, agent = w.slots[0]
+        real = agent.planner.llm
+        seen = []
+
+        class Fickle:
+            def ask(self, q, counters):
+                if type(q).__name__ != "PlanningQuery":
+                    return real.ask(q, counters)
+                seen.append(q.pursuit is not None)
+                cars = [i for i, c in enumerate(q.candidates) if c.offset is not None and "car" in c.label]
+                if len(seen) == 1 and cars:
+                    return PlanAnswer(Action.GO_FORWARD, False, "approach", cars[0])
+                if q.pursuit is not None:
+                    return PlanAnswer(q.pursuit.action, False, "pursuit")
+                return PlanAnswer(Action.TURN_LEFT, False, "default")
+
+        agent.planner.llm = Fickle()
+        res = run_episode(load_task_file(tasks).tasks[0], sim, agent, w.rc)
+        w.close()
+        return res, seen
+
+    res, seen = flown()
+    assert seen[1] and res.counters["pursuits_ruled_out"] == 1, (seen, res.counters)
+    assert seen[1:3] == [True, True] and not any(seen[3:]), seen  # two views in a row of the place, then no pursuit
+    res, seen = flown("+agent.planner.pursuit_misses=0")
+    assert res.counters.get("pursuits_ruled_out", 0) == 0 and seen[3], (seen, res.counters)

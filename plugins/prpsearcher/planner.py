@@ -52,6 +52,9 @@ class PlannerConfig:
     pursuit_patience: int = 12  # steps a sighted candidate is pursued without being seen again
     max_depression: float = 30.0  # degrees below the horizon past which a sighted or pursued place is descended to (the view's half height is ~37)
     reach_radius: float = 12.0  # metres: this near the sighted place the pursuit ends (the view decides from there)
+    keep_in_view: bool = True  # approach and pursuit prefer moves that keep the place in view (flying over or past it loses it)
+    pursuit_misses: int = 2  # views in a row that show the pursued place and sight nothing there rule it out (0: never)
+    miss_margin: float = 3.0  # metres the pursued place may lie behind the depth measured at its pixel and still count as in view
 
     def validate(self) -> None:
         if self.theta < 0:
@@ -148,6 +151,7 @@ class PRPPlanner(Planner):
         "last_reward_fraction": "Reward(a*) / the IPT normaliser at the last check",
         "sighted": "world position of the candidate being pursued, or None",
         "sighted_steps": "steps since the pursued candidate was last approached",
+        "sighted_misses": "views in a row that showed the pursued place and sighted nothing",
         **TIMINGS,
     }
 
@@ -166,7 +170,7 @@ class PRPPlanner(Planner):
         memory.last = None
         memory.goal, memory.goal_steps, memory.goal_flips = None, 0, 0
         memory.advice_log = []
-        memory.sighted, memory.sighted_steps = None, 0
+        memory.sighted, memory.sighted_steps, memory.sighted_misses = None, 0, 0
         memory.counters["N_theta"] += 0
 
     # -- uncertainty ------------------------------------------------------------------------
@@ -360,7 +364,14 @@ class PRPPlanner(Planner):
             memory.counters["pursuits_given_up"] += 1
             return None
         return Advice(action_toward(obs.pose, goal, self.task.scene, self._onward(obs, memory, feasible),
-                                    self.cfg.max_depression), 1.0)
+                                    self.cfg.max_depression, self._fov(obs)), 1.0)
+
+    def _fov(self, obs: Observation) -> Optional[tuple[float, float]]:
+        """Half the view's horizontal and vertical angles, in degrees (None without `keep_in_view`)."""
+        if not self.cfg.keep_in_view:
+            return None
+        i = obs.intrinsics
+        return float(np.degrees(np.arctan2(0.5 * i.width, i.fx))), float(np.degrees(np.arctan2(0.5 * i.height, i.fy)))
 
     def _onward(self, obs: Observation, memory: Memory, feasible: list[Action]) -> list[Action]:
         """Feasible moves that neither undo the last one nor return to a pose of the last
@@ -391,10 +402,13 @@ class PRPPlanner(Planner):
         pursuit = None
         if self.cfg.pursue:
             pursuit = self._pursuit(obs, memory, feasible)
+        # the pursued place in plain view: this view judges it, and a pursuit answer means nothing there looked like the target
+        judged = pursuit is not None and self.cfg.pursuit_misses > 0 and \
+            bool(visible_in_observation(memory.sighted[None], obs, self.cfg.miss_margin)[0])
         q = PlanningQuery(self.task.target_text, obs.rgb, tuple(feasible), memory.target_image, self.task.category,
                           exploit, explore, candidates, self.cfg.fallback,
                           self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z, pursuit,
-                          self.cfg.max_depression, tuple(self._onward(obs, memory, feasible)))
+                          self.cfg.max_depression, tuple(self._onward(obs, memory, feasible)), fov=self._fov(obs))
         answer = self.llm.ask(q, memory.counters)
         if self.cfg.initial_scan and memory.step < 3 and answer.source not in ("identified", "approach", "landmark") \
                 and Action.TURN_LEFT in feasible:
@@ -403,6 +417,13 @@ class PRPPlanner(Planner):
         if self.cfg.pursue and answer.source in ("approach", "landmark") and 0 <= answer.candidate < len(candidates) \
                 and candidates[answer.candidate].offset is not None:
             memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].offset), 0
+            memory.sighted_misses = 0
+        elif judged and answer.source == "pursuit":
+            memory.sighted_misses += 1
+            if memory.sighted_misses >= self.cfg.pursuit_misses:
+                # seen again from nearer and no longer like the target: a look-alike from afar
+                memory.sighted, memory.sighted_misses = None, 0
+                memory.counters["pursuits_ruled_out"] += 1
         memory.counters[f"chose_{answer.source}"] += 1
         memory.last = (obs.pose, answer.action)
         memory.advice_log.append((exploit, explore, answer))

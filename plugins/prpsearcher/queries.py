@@ -110,6 +110,7 @@ class PlanningQuery(Query):
     pursuit: Optional[Advice] = None  # the move toward a candidate sighted at an earlier step, while it is pursued
     max_depression: Optional[float] = 30.0  # degrees below the horizon past which an approach descends first (planner's setting)
     onward: tuple[Action, ...] = ()  # feasible moves that neither undo the last move nor return to a recent pose (empty: all feasible)
+    fov: Optional[tuple[float, float]] = None  # (half horizontal, half vertical) degrees of the view: an approach keeps its candidate in view (None: off)
 
     @property
     def actions(self) -> tuple[Action, ...]:
@@ -187,7 +188,7 @@ class PlanningQuery(Query):
             offset = self.candidates[seen].offset
             turns = (Action.TURN_LEFT, Action.TURN_RIGHT)
             # the level camera loses what lies steeply below: descend first (max_depression)
-            move = action_toward_offset(offset, list(self.feasible), self.step_x, self.step_z, self.max_depression)
+            move = action_toward_offset(offset, list(self.feasible), self.step_x, self.step_z, self.max_depression, self.fov)
             if move in turns and abs(offset[1]) < offset[0]:
                 # in front, and no move gets nearer: turning away would lose it, so judge it from here
                 if kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates, closer=False)[0]:
@@ -196,7 +197,8 @@ class PlanningQuery(Query):
             elif self.onward:
                 # prefer moves that neither undo the last one nor revisit a pose (else it alternates
                 # Go Left / Go Right beside a place it cannot reach); a nearer move beats neither
-                onward = action_toward_offset(offset, list(self.onward), self.step_x, self.step_z, self.max_depression)
+                onward = action_toward_offset(offset, list(self.onward), self.step_x, self.step_z, self.max_depression,
+                                              self.fov)
                 if onward not in turns or move in turns:
                     move = onward
             if move is not None:
@@ -212,6 +214,11 @@ class PlanningQuery(Query):
             if move not in (Action.TURN_LEFT, Action.TURN_RIGHT):
                 return PlanAnswer(move, False, "landmark", mark)
         rng = kit.rng(self.kind, self.task_id, self.step)
+        inspiration = getattr(kit, "inspiration", 0.0)
+        # the paper: exploration advice in the prompt "reminds the agent to shift its focus toward
+        # exploring unknown spaces"; with a certain exploitation advice it would otherwise never be taken
+        if self.exploration is not None and inspiration > 0 and rng.random() < inspiration:
+            return PlanAnswer(self.exploration.action, False, "exploration")
         if self.exploitation is not None and rng.random() < self.exploitation.probability:
             return PlanAnswer(self.exploitation.action, False, "exploitation")
         if self.exploration is not None:
