@@ -1,6 +1,6 @@
 """Where a step's time goes: one whole step, part by part, for every agent config, on citysim_mini tasks.
 
-Each agent config (`conf/agent/*.yaml` and the plugins' `conf/agent/*.yaml`) flies `--tasks`
+Each agent config (`conf/agent/*.yaml` and the plugins' `conf/agent/*.yaml`, less `human`) flies `--tasks`
 tasks of `dataset=citysim_mini` through the real episode loop (`avos_core.runner.run_episode`),
 with the components built as a run builds them (llm=offline, segmenter=gt, simulator=citysim
 with its default renderer unless `--renderer`). Methods are wrapped with time.perf_counter
@@ -101,10 +101,12 @@ class Timers:
             self.undo.pop()()
 
 
+NEEDS_MORE = {"human"}  # waits for a person at a browser: the profile would never end
+
+
 def agent_names() -> list[str]:
-    found = sorted({p.stem for p in list((ROOT / "conf" / "agent").glob("*.yaml"))
-                    + list((ROOT / "plugins").glob("*/conf/agent/*.yaml"))})
-    return found
+    found = {p.stem for p in list((ROOT / "conf" / "agent").glob("*.yaml")) + list((ROOT / "plugins").glob("*/conf/agent/*.yaml"))}
+    return sorted(found - NEEDS_MORE)
 
 
 def profile(agent: str, tasks, extra: list[str], timers: Timers) -> tuple[int, float, str]:
