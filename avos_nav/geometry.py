@@ -70,9 +70,10 @@ def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.nd
     Planar depth understates how far an object off the optical axis is (by up to 1/cos 45 deg at
     the image edge), and success is judged on straight-line distance, so targets are judged by range.
     """
-    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    rows = np.flatnonzero(mask.any(axis=1))
     if len(rows) == 0:
         return None, None, None, None
+    cols = np.flatnonzero(mask[rows[0]:rows[-1] + 1].any(axis=0))  # the other rows hold none of the region
     # the stride grid (rows and columns 0, stride, 2 stride, ...) within the region's box only:
     # the same pixels in the same order as over the whole image, for a fraction of the scan
     r0, c0 = -(-rows[0] // stride) * stride, -(-cols[0] // stride) * stride

@@ -62,10 +62,10 @@ def colour_name_lut() -> np.ndarray:
 def colour_shares(rgb: np.ndarray, mask: Optional[np.ndarray]) -> Optional[np.ndarray]:
     """Share of the region's pixels per `commonsense.COLOUR_NAMES` entry, by plain HSV rules."""
     hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
-    # named over the whole crop, then masked: a boolean index into a 3-channel image is the slow part
+    # packed over the whole crop, then masked (a boolean index into a 3-channel image is slow), and
+    # only the region's pixels looked up: the table's 12 MB are gathered from at random
     flat = (hsv[..., 0].astype(np.int32) << 16) | (hsv[..., 1].astype(np.int32) << 8) | hsv[..., 2]
-    names = np.take(colour_name_lut(), flat)
-    names = names[mask] if mask is not None else names.reshape(-1)
+    names = np.take(colour_name_lut(), flat[mask] if mask is not None else flat.reshape(-1))
     if len(names) == 0:
         return None
     return np.bincount(names, minlength=len(CS.COLOUR_NAMES)) / len(names)
