@@ -22,8 +22,9 @@ left out of the figures and printed apart.
 
     python bench/bench_step.py [--tasks 2] [--agents re,fbe] [--renderer raster|raycast] [--blas-threads N] [ARGS...]
 
-`--blas-threads 1` runs with OPENBLAS_NUM_THREADS=1 (set before numpy loads), to show what
-OpenBLAS worker threads spinning between calls cost on two busy cores.
+BLAS runs on one thread, as the runner sets it for every episode (threadpoolctl); `--blas-threads N`
+instead sets OPENBLAS/OMP/MKL_NUM_THREADS=N before numpy loads (`--blas-threads 0`: the libraries'
+defaults), to show what OpenBLAS worker threads spinning between calls cost on two busy cores.
 """
 from __future__ import annotations
 
@@ -34,7 +35,8 @@ import sys
 if "--blas-threads" in sys.argv:
     _n = sys.argv[sys.argv.index("--blas-threads") + 1]
     for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[_v] = _n
+        if _n != "0":
+            os.environ[_v] = _n
 
 import tempfile  # noqa: E402
 import threading  # noqa: E402
@@ -198,6 +200,10 @@ def main() -> None:
     from avos_core.config import build
 
     plugins.load_plugins()
+    if not a.blas_threads:  # as the runner sets it in every episode process (avos_core.runner.run)
+        from avos_core.runner import _one_blas_thread
+
+        _one_blas_thread()
     if a.renderer:
         extra = [f"simulator.renderer={a.renderer}", *extra]
     cfg = cli._compose(["dataset=citysim_mini", "dataset.progress=false", *extra])
@@ -218,7 +224,7 @@ def main() -> None:
         warm.reset(t)
         warm.city.raycasting_scene
     warm.close()
-    blas = os.environ.get("OPENBLAS_NUM_THREADS", "default")
+    blas = "1 (as the runner)" if not a.blas_threads else os.environ.get("OPENBLAS_NUM_THREADS", "default")
     print(f"step profile: {len(tasks)} citysim_mini task(s) per agent (scenes {', '.join(str(t.scene.scene_id) for t in tasks)}), "
           f"llm=offline, segmenter=gt; BLAS threads {blas}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     rows = []
