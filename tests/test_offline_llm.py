@@ -139,6 +139,10 @@ def test_planning_follows_the_appendix_rule_deterministically(llm):
         return PlanningQuery("a red car", view, feasible, view, "vehicle", Advice(Action.GO_UP, p),
                              Advice(Action.TURN_LEFT, 0.2) if explore else None, [], "stop", "t1", step)
 
+    # the prompt's "Inspiration" is followed (inspiration = 1) whatever the exploitation advice says
+    assert all(llm.ask(q(1.0, True, s), Counter()).action is Action.TURN_LEFT for s in range(10))
+    assert all(llm.ask(q(1.0, False, s), Counter()).action is Action.GO_UP for s in range(10))
+    llm = OfflineLLM(OfflineConfig(inspiration=0.0))  # the exploration advice only when exploitation is not taken
     assert all(llm.ask(q(1.0, True, s), Counter()).action is Action.GO_UP for s in range(10))
     assert all(llm.ask(q(0.0, True, s), Counter()).action is Action.TURN_LEFT for s in range(10))
     assert all(llm.ask(q(0.0, False, s), Counter()).action is Action.GO_FORWARD for s in range(10))
@@ -146,7 +150,7 @@ def test_planning_follows_the_appendix_rule_deterministically(llm):
     assert 60 < picks.count("exploitation") < 140
     again = [llm.ask(q(0.5, True, s), Counter()).source for s in range(200)]
     assert picks == again
-    other = OfflineLLM(OfflineConfig(seed=1))
+    other = OfflineLLM(OfflineConfig(seed=1, inspiration=0.0))
     assert [other.ask(q(0.5, True, s), Counter()).source for s in range(200)] != picks
 
 

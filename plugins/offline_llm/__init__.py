@@ -49,7 +49,7 @@ class OfflineConfig:
     storey_tolerance: float = 0.35  # relative height error at which the floor check rejects a building
     cut_height_margin: float = 1.0  # a building cut off by the image edge whose part in view exceeds its floors' height x (1 + storey_tolerance) x this is ruled out; 0: off
     far_shorter_ok: bool = True  # beyond confirm_distance a building that looks shorter than its floors is not ruled out (nearer roofs hide its base)
-    inspiration: float = 0.0  # probability that a planning answer follows the exploration advice when the prompt carries it (the IPT "Inspiration"), before the exploitation advice
+    inspiration: float = 1.0  # probability that a planning answer follows the exploration advice when the prompt carries it (the IPT "Inspiration"), before the exploitation advice
     default_action: str = one_of("forward", DEFAULT_ACTIONS)  # when no advice is taken: forward (Go Forward if feasible) or random
     mention_attraction: float = 0.8  # attraction of a class the target text mentions ("next to the wall")
     look_alike_attraction: float = 0.6  # attraction of a class that looks like the target's from afar
