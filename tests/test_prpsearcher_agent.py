@@ -1,6 +1,5 @@
 """PRPSearcher on the boxes world: the gt segmenter's noise model, the stages, IPT, ablations, dumps."""
 import json
-from collections import Counter
 from pathlib import Path
 
 import cv2
