@@ -6,6 +6,7 @@ STAMP := $(VENV)/.installed
 APT_PKGS := libusb-1.0-0 libgl1 libgomp1 libglib2.0-0 libegl1 libegl-mesa0 libgl1-mesa-dri  # libglib2.0-0: opencv-python (rapidocr needs the non-headless one); the last three: headless OpenGL (EGL + llvmpipe) for the raster renderer
 TEST_APT_PKGS := chromium  # only for `make test`: tests/test_web_browser.py drives it with Playwright (no browser download)
 WORKERS ?= $(shell nproc 2>/dev/null || echo 1)  # episode processes of `make run` (results do not depend on it)
+PYTEST_ARGS ?= -n auto --dist loadfile  # one test process per core (pytest-xdist); a file's tests share one process and its fixtures
 export LITELLM_LOCAL_MODEL_COST_MAP := True
 
 .PHONY: run test bench setup system-deps test-deps clean

@@ -351,7 +351,8 @@ def run(cfg: DictConfig, run_dir: Path, console=None) -> dict[str, Any]:
     todo = [t for t in tasks if t.id not in done]
     selected = {t.id for t in tasks}
     prior = [r for r in store.records if r["task_id"] in selected]
-    console.print(f"[bold]avos[/] {len(tasks)} tasks selected, {len(prior)} already done, {len(todo)} to run -> {run_dir}")
+    console.print(f"[bold]avos[/] {len(tasks)} tasks selected, {len(prior)} already done, {len(todo)} to run -> {run_dir}",
+                  soft_wrap=True)  # a path broken across lines in a log cannot be copied back
 
     stats = {"done": len(prior), "succ": sum(bool(r["success"]) for r in prior), "err": 0}
 
@@ -385,7 +386,8 @@ def run(cfg: DictConfig, run_dir: Path, console=None) -> dict[str, Any]:
     missing = len(tasks) - len(records)
     result["incomplete"] = missing
     if missing:
-        console.print(f"[yellow]run stopped early: {missing} task(s) not run; re-run with hydra.run.dir={run_dir} to resume[/]")
+        console.print(f"[yellow]run stopped early: {missing} task(s) not run; re-run with hydra.run.dir={run_dir} to resume[/]",
+                      soft_wrap=True)
     if stats["err"] or result["n_errors"]:
         console.print(f"[red]{result['n_errors']} episode(s) ended with an error[/] (see the `error` field in results.jsonl)")
     return result
