@@ -90,19 +90,17 @@ def action_toward(pose: Pose, goal: np.ndarray, scene: SceneInfo, candidates: li
             turn = Action.TURN_LEFT if bearing > 0 else Action.TURN_RIGHT
             if turn in cands:
                 return turn
-    nearer = []
-    for a in cands:
-        if a in (Action.TURN_LEFT, Action.TURN_RIGHT):
-            continue
-        after = predict(pose, a, scene)
-        d = float(np.linalg.norm(np.asarray(goal, float) - after.position))
-        if d < float(np.linalg.norm(delta)) - 1e-9:
-            nearer.append((d, a, after))
+    goal = np.asarray(goal, float)
+    moves = [(a, predict(pose, a, scene)) for a in cands if a not in (Action.TURN_LEFT, Action.TURN_RIGHT)]
     if fov is not None and in_view(pose, goal, fov):
-        kept = [n for n in nearer if in_view(n[2], goal, fov)]
-        nearer = kept or nearer
+        kept = [m for m in moves if in_view(m[1], goal, fov)]
+        # only moves that also get nearer count as keeping it: else the plain nearest move
+        now = float(np.linalg.norm(delta))
+        if any(float(np.linalg.norm(goal - p.position)) < now - 1e-9 for _, p in kept):
+            moves = kept
     best, best_d = None, float(np.linalg.norm(delta))
-    for d, a, _ in nearer:
+    for a, after in moves:
+        d = float(np.linalg.norm(goal - after.position))
         if d < best_d - 1e-9:
             best, best_d = a, d
     if best is not None:
