@@ -176,3 +176,48 @@ def test_a_pursuit_the_view_no_longer_supports_is_ruled_out(tmp_path, monkeypatc
     assert seen[1:3] == [True, True] and not any(seen[3:]), seen  # two views in a row of the place, then no pursuit
     res, seen = flown("+agent.planner.pursuit_misses=0")
     assert res.counters.get("pursuits_ruled_out", 0) == 0 and seen[3], (seen, res.counters)
+
+
+def test_a_far_goal_is_kept_while_the_uav_gets_nearer_and_dropped_once_it_stalls():
+    """`goal_patience` counts the steps that got no nearer to the exploitation goal: a cluster
+    across a large scene takes more steps than that to reach and is kept all the way, while a
+    goal the UAV no longer gets nearer to is dropped after `goal_patience` more steps."""
+    from collections import Counter
+    from types import SimpleNamespace
+
+    from avos_nav.maps import VoxelGrid
+    from avos_plugins.citysim.scenes import scene_info
+    from avos_plugins.prpsearcher.planner import PlannerConfig, PRPPlanner
+
+    scene = scene_info("3")
+    grid = VoxelGrid.from_scene(scene, 5.0, 5.0)
+    goal_cells = grid.flat_of_points(np.array([[150.0, 0.0, 6.0], [150.0, 5.0, 6.0], [150.0, 10.0, 6.0]]))
+    recognised = set()
+
+    class Cognitive:  # the cluster at max(C) until the planner gives it up
+        def __init__(self):
+            self.grid = grid
+
+        def max_cells(self):
+            left = np.array([c for c in goal_cells if c not in recognised], np.int64)
+            return left, (1.0 if len(left) else 0.0)
+
+        def recognise(self, flat):
+            recognised.update(int(c) for c in flat)
+
+    cfg = PlannerConfig(goal_patience=4)
+    planner = PRPPlanner(cfg, llm=object())
+    planner.task = SimpleNamespace(scene=scene)
+    memory = SimpleNamespace(cognitive=Cognitive(), goal=None, goal_steps=0, goal_flips=0, goal_stall=0,
+                             goal_nearest=float("inf"), last=None, trajectory=[], counters=Counter())
+    feasible = [Action.GO_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT]
+    for step in range(12):  # 20 m nearer each step, from 300 m away: 12 steps, three times the patience
+        pose = Pose(-150.0 + 20.0 * step, 5.0, 6.0, 0.0)
+        assert planner._exploitation(SimpleNamespace(pose=pose), memory, feasible) is not None, step
+        memory.last, memory.trajectory = (pose, Action.GO_FORWARD), memory.trajectory + [pose]
+    assert memory.counters["goals_abandoned"] == 0
+    held = 0
+    while memory.counters["goals_abandoned"] == 0 and held < 20:  # now it stays put
+        planner._exploitation(SimpleNamespace(pose=pose), memory, feasible)
+        held += 1
+    assert memory.counters["goals_abandoned"] == 1 and held == cfg.goal_patience + 1, held

@@ -44,7 +44,7 @@ class PlannerConfig:
     reward_stride: int = 2  # candidate rewards sum over every n-th cell column in x and y, scaled by n^2 (1: all cells)
     clearance: float = 2.0  # metres kept from known obstacles when checking a move
     fallback: str = one_of("exploitation", FALLBACKS)  # answer after failed re-asks: exploitation = the advice (then Go Forward), exploration, forward, stop
-    goal_patience: int = 8  # steps one exploitation goal may be chased before its cells are dropped (also after 2 back-and-forth advices)
+    goal_patience: int = 8  # steps one exploitation goal may be chased without getting nearer before its cells are dropped (also after 2 back-and-forth advices)
     revisit_window: int = 16  # exploitation never advises a move back to a pose of this many last steps (0: off)
     dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
     initial_scan: bool = True  # turn to look all four ways in the first three steps (unless the target is sighted): a person's first move
@@ -147,6 +147,8 @@ class PRPPlanner(Planner):
         "goal": "the exploitation goal cell kept across steps, or None",
         "goal_steps": "steps the current goal has been kept",
         "goal_flips": "times the goal changed",
+        "goal_stall": "steps the current goal was chased without getting nearer",
+        "goal_nearest": "the nearest the UAV came to the current goal, metres",
         "advice_log": "per step: the advice given and the answer's source",
         "last_reward_fraction": "Reward(a*) / the IPT normaliser at the last check",
         "sighted": "world position of the candidate being pursued, or None",
@@ -169,6 +171,7 @@ class PRPPlanner(Planner):
         memory.blocked = set()
         memory.last = None
         memory.goal, memory.goal_steps, memory.goal_flips = None, 0, 0
+        memory.goal_stall, memory.goal_nearest = 0, float("inf")
         memory.advice_log = []
         memory.sighted, memory.sighted_steps, memory.sighted_misses = None, 0, 0
         memory.counters["N_theta"] += 0
@@ -321,10 +324,15 @@ class PRPPlanner(Planner):
         else:
             members = np.ones(len(idx), bool)
         goal = cog.grid.center(cells[members]).mean(axis=0)
+        dist = float(np.linalg.norm(goal - obs.pose.position))
         if memory.goal is not None and np.linalg.norm(goal - memory.goal) < self.task.scene.step_x:
             memory.goal_steps += 1
+            # patience counts the steps that got no nearer: a goal across the scene takes more
+            # than `goal_patience` steps to reach, and was dropped on the way
+            memory.goal_stall = 0 if dist < memory.goal_nearest - 1.0 else memory.goal_stall + 1
+            memory.goal_nearest = min(memory.goal_nearest, dist)
         else:
-            memory.goal_steps = 0
+            memory.goal_steps, memory.goal_stall, memory.goal_nearest = 0, 0, dist
         memory.goal = goal
         last = memory.last[1] if memory.last is not None else None
         advice = action_toward(obs.pose, goal, self.task.scene, self._onward(obs, memory, feasible))
@@ -332,7 +340,7 @@ class PRPPlanner(Planner):
             memory.goal_flips += 1  # the advice undoes the last move: the goal cannot be approached from here
         if memory.goal_steps == 0:
             memory.goal_flips = 0
-        if memory.goal_steps > self.cfg.goal_patience or memory.goal_flips >= 2:
+        if memory.goal_stall > self.cfg.goal_patience or memory.goal_flips >= 2:
             cog.recognise(cells[members])  # unreachable or never seen up close: give it up
             memory.counters["goals_abandoned"] += 1
             memory.goal, memory.goal_steps, memory.goal_flips = None, 0, 0
