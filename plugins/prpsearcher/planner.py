@@ -146,7 +146,7 @@ class PRPPlanner(Planner):
         "last": "(pose, action) of the previous step",
         "goal": "the exploitation goal cell kept across steps, or None",
         "goal_steps": "steps the current goal has been kept",
-        "goal_flips": "times the goal changed",
+        "goal_flips": "advices for the current goal that undid the previous move",
         "goal_stall": "steps the current goal was chased without getting nearer",
         "goal_nearest": "the nearest the UAV came to the current goal, metres",
         "advice_log": "per step: the advice given and the answer's source",
