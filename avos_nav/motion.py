@@ -79,35 +79,35 @@ def action_toward(pose: Pose, goal: np.ndarray, scene: SceneInfo, candidates: li
     cands = candidates if candidates is not None else in_bounds_moves(pose, scene)
     if not cands:
         return Action.TURN_LEFT
-    delta = np.asarray(goal, float) - pose.position
+    goal = np.asarray(goal, float)
+    delta = goal - pose.position
     horiz = float(np.hypot(delta[0], delta[1]))
     if max_depression is not None and Action.GO_DOWN in cands and delta[2] < -0.5 * scene.step_z \
             and np.degrees(np.arctan2(-delta[2], max(horiz, 1e-6))) > max_depression:
         return Action.GO_DOWN
+    turn = None
     if horiz > 1e-6:
         bearing = normalize_yaw(np.degrees(np.arctan2(delta[1], delta[0])) - pose.yaw)
-        if abs(bearing) > 135.0:
-            turn = Action.TURN_LEFT if bearing > 0 else Action.TURN_RIGHT
-            if turn in cands:
-                return turn
-    goal = np.asarray(goal, float)
-    moves = [(a, predict(pose, a, scene)) for a in cands if a not in (Action.TURN_LEFT, Action.TURN_RIGHT)]
+        turn = Action.TURN_LEFT if bearing > 0 else Action.TURN_RIGHT
+        if abs(bearing) > 135.0 and turn in cands:
+            return turn
+    now = float(np.linalg.norm(delta))
+    moves = []  # (action, pose after it, its distance to the goal)
+    for a in cands:
+        if a not in (Action.TURN_LEFT, Action.TURN_RIGHT):
+            after = predict(pose, a, scene)
+            moves.append((a, after, float(np.linalg.norm(goal - after.position))))
     if fov is not None and in_view(pose, goal, fov):
         kept = [m for m in moves if in_view(m[1], goal, fov)]
         # only moves that also get nearer count as keeping it: else the plain nearest move
-        now = float(np.linalg.norm(delta))
-        if any(float(np.linalg.norm(goal - p.position)) < now - 1e-9 for _, p in kept):
+        if any(d < now - 1e-9 for _, _, d in kept):
             moves = kept
-    best, best_d = None, float(np.linalg.norm(delta))
-    for a, after in moves:
-        d = float(np.linalg.norm(goal - after.position))
+    best, best_d = None, now
+    for a, _, d in moves:
         if d < best_d - 1e-9:
             best, best_d = a, d
     if best is not None:
         return best
-    if horiz > 1e-6:
-        bearing = normalize_yaw(np.degrees(np.arctan2(delta[1], delta[0])) - pose.yaw)
-        turn = Action.TURN_LEFT if bearing > 0 else Action.TURN_RIGHT
-        if turn in cands:
-            return turn
+    if turn is not None and turn in cands:
+        return turn
     return cands[0]

@@ -1,5 +1,6 @@
 """PRPSearcher on the boxes world: the gt segmenter's noise model, the stages, IPT, ablations, dumps."""
 import json
+from collections import Counter
 from pathlib import Path
 
 import cv2
@@ -182,7 +183,6 @@ def test_a_far_goal_is_kept_while_the_uav_gets_nearer_and_dropped_once_it_stalls
     """`goal_patience` counts the steps that got no nearer to the exploitation goal: a cluster
     across a large scene takes more steps than that to reach and is kept all the way, while a
     goal the UAV no longer gets nearer to is dropped after `goal_patience` more steps."""
-    from collections import Counter
     from types import SimpleNamespace
 
     from avos_nav.maps import VoxelGrid
