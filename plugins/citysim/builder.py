@@ -7,7 +7,7 @@ What fills the city lives in its own modules, each a set of functions taking the
 `vehicles`, `furniture` (street furniture, trees, facilities), `signs` (free-standing signs,
 billboards, posters); `assemble` turns the finished builder into a `City`.
 
-A city is a function of its scene and seed alone: one rng seeded from both, drawn from in a
+A city is a function of its scene and seed alone (so it is kept on disk, keyed by citysim's sources): one rng seeded from both, drawn from in a
 fixed order (tests/test_citysim_city_identity.py holds digests of all six scenes).
 """
 from __future__ import annotations
@@ -22,6 +22,7 @@ import numpy as np
 from avos_plugins.citysim import layout
 from avos_plugins.citysim import textures as T
 from avos_plugins.citysim.assemble import assemble
+from avos_plugins.citysim.cache import cached
 from avos_plugins.citysim.city import City, CityObject
 from avos_plugins.citysim.mesh import MeshBuilder
 from avos_plugins.citysim.scenes import SceneSpec, scene_spec
@@ -109,16 +110,24 @@ _CACHE_LOCK = threading.Lock()
 CACHE_SIZE = 6
 
 
+def _city_data(scene_id: str, seed: int) -> dict[str, Any]:
+    """What `City` is made of (its constructor's arguments but the spec and seed): what the disk cache keeps."""
+    gen = CityBuilder(scene_spec(scene_id), seed)
+    gen.generate()
+    c = gen.finish()
+    return dict(objects=c.objects, vertices=c.vertices, triangles=c.triangles, tri_attr=c.tri_attr, tri_ids=c.tri_ids,
+                atlas=c.atlas, outskirts_id=c.outskirts_id, extent=c.extent)
+
+
 def build_city(scene_id: str, seed: int) -> City:
-    """The city of scene `scene_id` generated from `seed` (same inputs, same city; cached)."""
+    """The city of scene `scene_id` generated from `seed` (same inputs, same city; cached in the
+    process and on disk, `avos_plugins.citysim.cache`: a large scene takes seconds to generate)."""
     key = (str(scene_id), int(seed))
     with _CACHE_LOCK:
         if key in _CACHE:
             _CACHE.move_to_end(key)
             return _CACHE[key]
-    gen = CityBuilder(scene_spec(key[0]), key[1])
-    gen.generate()
-    city = gen.finish()
+    city = City(scene_spec(key[0]), key[1], **cached(f"{key[0]}-{key[1]}", lambda: _city_data(*key)))
     with _CACHE_LOCK:
         _CACHE[key] = city
         while len(_CACHE) > CACHE_SIZE:

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import fcntl
-import hashlib
 import os
 import shutil
 from dataclasses import dataclass, field
@@ -15,8 +14,8 @@ from avos_core.tasks import load_task_file
 from avos_core.types import Task
 
 from avos_plugins.citysim.benchmark.plan import FILES_VERSION, GENERATOR_VERSION
+X
 
-CITYSIM_DIR = Path(__file__).resolve().parent.parent
 
 
 @dataclass
@@ -38,21 +37,10 @@ class CitysimDatasetConfig(DatasetConfig):
             raise InvalidConfig("workers", self.workers, ">= 1")
 
 
-def cache_root(cfg_dir: str = "") -> Path:
-    if cfg_dir:
-        return Path(cfg_dir).expanduser()
-    env = os.environ.get("AVOS_CACHE")
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "avos"
-
-
 def simulator_digest() -> str:
     """A hash of citysim's and the generator's sources: any change to the cities, the renderer or
     the generator invalidates the cache (GENERATOR_VERSION names the format, this catches the rest)."""
-    h = hashlib.sha256()
-    for p in sorted(CITYSIM_DIR.glob("*.py")) + sorted((CITYSIM_DIR / "benchmark").glob("*.py")):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:10]
+    return sources_digest(CITYSIM_DIR, CITYSIM_DIR / "benchmark")
 
 
 def cache_key(size: int, subset: bool, seed: int, scenes: Optional[list[str]] = None) -> str:

@@ -1,0 +1,70 @@
+"""What citysim computes once and keeps on disk: built cities and generated benchmarks.
+
+Both live under `cache_root()` ($AVOS_CACHE, else ~/.cache/avos) and are keyed by a digest of
+the sources that made them, so an edit to citysim can never serve a stale city or task file.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import tempfile
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+CITYSIM_DIR = Path(__file__).resolve().parent
+
+
+def cache_root(cfg_dir: str = "") -> Path:
+    if cfg_dir:
+        return Path(cfg_dir).expanduser()
+    env = os.environ.get("AVOS_CACHE")
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "avos"
+
+
+def sources_digest(*folders: Path) -> str:
+    """A hash of the .py files directly in `folders` (names and bytes), 10 hex digits."""
+    h = hashlib.sha256()
+    for folder in folders:
+        for p in sorted(folder.glob("*.py")):
+            h.update(p.name.encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()[:10]
+
+
+def cached(name: str, make: Callable[[], Any], folder: str = "cities") -> Any:
+    """`make()`'s value, kept in `cache_root()/folder/<citysim digest>-<name>.pkl`.
+
+    Written to a temporary file and renamed, so processes racing on one entry each see a whole
+    file; an unreadable entry is rebuilt. Entries of other source digests are removed when a
+    new one is written (each edit of citysim would otherwise leave a few hundred MB behind).
+    """
+    digest = sources_digest(CITYSIM_DIR)
+    root = cache_root() / folder
+    path = root / f"{digest}-{name}.pkl"
+    value = _load(path)
+    if value is not None:
+        return value
+    value = make()
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=root, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, path)
+        for old in root.glob("*.pkl"):
+            if not old.name.startswith(digest + "-"):
+                old.unlink(missing_ok=True)
+    except OSError:  # a read-only or full disk: the value is still good, only not kept
+        pass
+    return value
+
+
+def _load(path: Path) -> Optional[Any]:
+    try:
+        with open(path, "rb") as f:
+            return pickle.load(f)
+    except FileNotFoundError:
+        return None
+    except Exception:  # a truncated or foreign file: rebuilt and replaced
+        return None
