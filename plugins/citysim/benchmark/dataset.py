@@ -14,7 +14,7 @@ from avos_core.tasks import load_task_file
 from avos_core.types import Task
 
 from avos_plugins.citysim.benchmark.plan import FILES_VERSION, GENERATOR_VERSION
-X
+from avos_plugins.citysim.cache import CITYSIM_DIR, cache_root, sources_digest
 
 
 
