@@ -7,8 +7,9 @@ What fills the city lives in its own modules, each a set of functions taking the
 `vehicles`, `furniture` (street furniture, trees, facilities), `signs` (free-standing signs,
 billboards, posters); `assemble` turns the finished builder into a `City`.
 
-A city is a function of its scene and seed alone (so it is kept on disk, keyed by citysim's sources): one rng seeded from both, drawn from in a
-fixed order (tests/test_citysim_city_identity.py holds digests of all six scenes).
+A city is a function of its scene and seed alone: one rng seeded from both, drawn from in a
+fixed order (tests/test_citysim_city_identity.py holds digests of all six scenes). So it is kept
+on disk too, keyed by citysim's sources (`avos_plugins.citysim.cache`).
 """
 from __future__ import annotations
 

@@ -46,17 +46,22 @@ def cached(name: str, make: Callable[[], Any], folder: str = "cities") -> Any:
     if value is not None:
         return value
     value = make()
+    tmp = None
     try:
         root.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=root, suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
             pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(tmp, path)
+        tmp = None
         for old in root.glob("*.pkl"):
             if not old.name.startswith(digest + "-"):
                 old.unlink(missing_ok=True)
     except OSError:  # a read-only or full disk: the value is still good, only not kept
         pass
+    finally:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
     return value
 
 
@@ -64,7 +69,5 @@ def _load(path: Path) -> Optional[Any]:
     try:
         with open(path, "rb") as f:
             return pickle.load(f)
-    except FileNotFoundError:
-        return None
-    except Exception:  # a truncated or foreign file: rebuilt and replaced
+    except Exception:  # missing, truncated or foreign: rebuilt and replaced
         return None

@@ -17,7 +17,6 @@ from avos_plugins.citysim.benchmark.plan import FILES_VERSION, GENERATOR_VERSION
 from avos_plugins.citysim.cache import CITYSIM_DIR, cache_root, sources_digest
 
 
-
 @dataclass
 class CitysimDatasetConfig(DatasetConfig):
     """Options of the generated citysim benchmark."""
