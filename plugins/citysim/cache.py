@@ -5,6 +5,7 @@ the sources that made them, so an edit to citysim can never serve a stale city o
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import pickle
@@ -22,8 +23,10 @@ def cache_root(cfg_dir: str = "") -> Path:
     return Path(env).expanduser() if env else Path.home() / ".cache" / "avos"
 
 
+@functools.lru_cache(maxsize=None)
 def sources_digest(*folders: Path) -> str:
-    """A hash of the .py files directly in `folders` (names and bytes), 10 hex digits."""
+    """A hash of the .py files directly in `folders` (names and bytes), 10 hex digits. Once per
+    process: it names the code the process imported, and every city load and benchmark lookup asks."""
     h = hashlib.sha256()
     for folder in folders:
         for p in sorted(folder.glob("*.py")):
