@@ -234,12 +234,25 @@ class Observation:
 
 @dataclass
 class Detections:
-    """What a segmenter returns (Grounded-SAM style): masks, boxes, labels, scores."""
+    """What a segmenter returns (Grounded-SAM style): masks, boxes, labels, scores.
 
-    masks: np.ndarray  # N x H x W bool
+    The masks come in one of two forms. `masks`, N x H x W bool, holds any masks, overlapping or
+    not (Grounded-SAM's). A segmenter whose masks never overlap (one detection per pixel at
+    most, as a simulator's segmentation channel gives) hands over `index` instead, H x W
+    integers: the detection each pixel belongs to, or -1. That form is N times smaller, and
+    a busy city view has a hundred detections. Read the masks through the methods below,
+    which answer the same for both forms.
+    """
+
+    masks: Optional[np.ndarray]  # N x H x W bool, or None when `index` is given
     boxes: np.ndarray  # N x 4 float (x0, y0, x1, y1)
     labels: list[str]
     scores: np.ndarray  # N float
+    index: Optional[np.ndarray] = None  # H x W int: the detection of each pixel, -1 for none (masks that never overlap)
+
+    def __post_init__(self) -> None:
+        if (self.masks is None) == (self.index is None):
+            raise ValueError("Detections: give exactly one of masks (N x H x W) and index (H x W)")
 
     @classmethod
     def empty(cls, height: int, width: int) -> "Detections":
@@ -248,16 +261,42 @@ class Detections:
     def __len__(self) -> int:
         return len(self.labels)
 
-    def label_image(self, classes: list[str]) -> np.ndarray:
-        """HxW int32 image of indices into `classes` (-1 where nothing was detected).
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) of the image the masks cover."""
+        return tuple((self.masks.shape[1:] if self.index is None else self.index.shape))
 
-        Later detections overwrite earlier ones where masks overlap, so callers sort by score.
-        """
-        out = np.full(self.masks.shape[1:], -1, np.int32)
-        index = {c: i for i, c in enumerate(classes)}
-        for mask, label in zip(self.masks, self.labels):
-            if label in index:
-                out[mask] = index[label]
+    def mask(self, i: int) -> np.ndarray:
+        """H x W bool mask of detection `i`."""
+        return self.masks[i] if self.index is None else self.index == i
+
+    def areas(self) -> np.ndarray:
+        """Pixels of each detection's mask (N int64)."""
+        if self.index is None:
+            return np.count_nonzero(self.masks.reshape(len(self), -1), axis=1).astype(np.int64)
+        return np.bincount(self.index.reshape(-1) + 1, minlength=len(self) + 1)[1:].astype(np.int64)
+
+    def pixel_detection(self) -> np.ndarray:
+        """H x W int64: the detection each pixel shows, -1 where none does. Where masks overlap,
+        the higher score wins, and on equal scores the later detection."""
+        if self.index is not None:
+            return self.index.astype(np.int64)
+        out = np.full(self.shape, -1, np.int64)
+        for k in np.argsort(self.scores, kind="stable"):
+            out[self.masks[k]] = k
+        return out
+
+    def label_image(self, classes: list[str]) -> np.ndarray:
+        """H x W int32 image of indices into `classes`, -1 where nothing was detected. Labels not in
+        `classes` paint nothing; where masks overlap, the higher score wins (the later on a tie)."""
+        where = {c: i for i, c in enumerate(classes)}
+        if self.index is not None:
+            lut = np.array([-1] + [where.get(lbl, -1) for lbl in self.labels], np.int32)
+            return lut[self.index + 1]
+        out = np.full(self.shape, -1, np.int32)
+        for k in np.argsort(self.scores, kind="stable"):
+            if self.labels[k] in where:
+                out[self.masks[k]] = where[self.labels[k]]
         return out
 
 

@@ -14,8 +14,9 @@ from avos_nav.offline import OfflineKit
 
 def candidate_from_detection(det: Any, i: int, obs: Any) -> Candidate:
     """Detection `i` of `det` with its range, offset, height and width from the agent's own depth sensor."""
-    rng, off, height, width = region_geometry(obs.depth, obs.intrinsics, obs.pose, det.masks[i], obs.max_depth)
-    return Candidate(tuple(float(b) for b in det.boxes[i]), det.labels[i], float(det.scores[i]), rng, det.masks[i], off,
+    mask = det.mask(i)
+    rng, off, height, width = region_geometry(obs.depth, obs.intrinsics, obs.pose, mask, obs.max_depth)
+    return Candidate(tuple(float(b) for b in det.boxes[i]), det.labels[i], float(det.scores[i]), rng, mask, off,
                      height, width)
 
 

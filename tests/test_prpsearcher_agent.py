@@ -78,10 +78,10 @@ def test_gt_segmenter_keeps_prompted_classes_only():
     seg = GtSegmenter(GtConfig(miss_near=0, miss_far=0, confusion_far=0))
     obs = boxes_obs(Pose(0, 10, 6, 90, -20))
     det = gt(seg, obs, ["parked car"])
-    assert det.labels == ["parked car"] and det.masks.shape[0] == 1
-    assert np.array_equal(det.masks[0], FRAMES[id(obs)].instance == 3)
+    assert det.labels == ["parked car"] and len(det) == 1
+    assert np.array_equal(det.mask(0), FRAMES[id(obs)].instance == 3)
     x0, y0, x1, y1 = det.boxes[0]
-    ys, xs = np.nonzero(det.masks[0])
+    ys, xs = np.nonzero(det.mask(0))
     assert (x0, y0, x1, y1) == (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)
     assert gt(seg, obs, ["tree"]).labels == []
     assert len(gt(seg, obs, ["vehicle"])) == 1  # a category word names its classes

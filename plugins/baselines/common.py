@@ -90,11 +90,7 @@ class MappingPerceiver(Perceiver):
             memory.prompts = semantic_prompts("vocabulary", memory.task, self.segmenter, self.llm, memory.counters)
             memory.map.set_classes(memory.prompts)
         det = self.segmenter.segment(obs, memory.prompts)
-        index = {c: i for i, c in enumerate(memory.prompts)}
-        labels = np.full(obs.depth.shape, -1, np.int64)
-        for k in np.argsort(det.scores, kind="stable"):  # more confident masks overwrite less confident ones
-            if det.labels[k] in index:
-                labels[det.masks[k]] = index[det.labels[k]]
+        labels = det.label_image(memory.prompts).astype(np.int64)  # the more confident mask where two overlap
         memory.detections, memory.labels_image = det, labels
         memory.candidates = candidates_from(det, obs, set(memory.related), self.cfg.max_candidates)
         memory.map.integrate(obs, labels)

@@ -18,7 +18,7 @@ def candidates_from(det: Optional[Detections], obs: Observation, classes: set[st
     keep = [i for i, lbl in enumerate(det.labels) if lbl in classes]
     if not keep:
         return []
-    areas = det.masks[keep].reshape(len(keep), -1).sum(axis=1)
+    areas = det.areas()[keep]
     out = []
     for j in np.argsort(-areas, kind="stable")[:limit]:
         i = keep[int(j)]

@@ -3,7 +3,8 @@
 It is privileged (``privileged = True``): the runner hands it the simulator's ground-truth
 frame (`Simulator.privileged_frame()`: instance ids permuted per episode, class ids) through
 `observe_privileged` before each step; no agent stage ever sees that frame. What it returns is
-what Grounded-SAM returns: masks, boxes, the prompt as label, scores; no simulator id. Every
+what Grounded-SAM returns: masks, boxes, the prompt as label, scores; no simulator id. The masks
+come as one index image (`Detections.index`), since instances never overlap. Every
 episode record of a run with it says ``privileged_perception: true``.
 
 It keeps the instances whose class a text prompt names and returns them labelled with that
@@ -226,14 +227,13 @@ class GtSegmenter(Segmenter):
             return Detections.empty(h, w)
         sel = ids[keep]
         n = len(sel)
-        lut = np.full(len(counts_all) + 1, -1, np.int8 if n < 127 else np.int16)  # narrow labels: fewer bytes per mask
+        lut = np.full(len(counts_all) + 1, -1, np.int8 if n < 127 else np.int16)  # narrow: fewer bytes to compare per mask
         lut[sel + 1] = np.arange(n)
         lab = np.take(lut, inst2 + 1, mode="clip")  # pixels of no instance (id < 0) read lut[0] = -1
-        masks = lab[None, :, :] == np.arange(n, dtype=lab.dtype)[:, None, None]
         # boxes from the runs: [first col, first row, last col + 1, last row + 1]
         boxes = np.stack([x0[sel], first[sel] // w, x1[sel], last[sel] // w + 1], axis=1).astype(np.float64)
         scores = np.clip(1.0 - 0.5 * p_miss[keep] - 0.3 * p_conf[keep], 0.05, 1.0)
-        return Detections(masks, boxes, labels, scores)
+        return Detections(None, boxes, labels, scores, index=lab)  # instances never overlap: one index image
 
 
 def _mix(x: np.ndarray) -> np.ndarray:

@@ -100,19 +100,9 @@ class PRPPerceiver(Perceiver):
             index = [sem.add_class(lbl) for lbl in det.labels]
             labels = np.full(len(flat_px), -1, np.int64)
             if len(det):
-                # higher scores overwrite lower ones: each pixel takes the mask that comes last in
-                # the stable score order among those covering it (one pass, no loop over masks)
-                n = len(det)
-                order = np.argsort(det.scores, kind="stable")
-                rank = np.empty(n, np.int64)
-                rank[order] = np.arange(1, n + 1)
-                sub = det.masks.reshape(n, -1)[:, flat_px]
-                if n < 255:  # bool bytes are 0/1: a uint8 product, no cast of the masks
-                    best = (sub.view(np.uint8) * rank.astype(np.uint8)[:, None]).max(axis=0)
-                else:
-                    best = (sub * rank[:, None]).max(axis=0)
-                hit = best > 0
-                labels[hit] = np.asarray(index, np.int64)[order[best[hit].astype(np.int64) - 1]]
+                best = det.pixel_detection().reshape(-1)[flat_px]  # the more confident mask where two overlap
+                hit = best >= 0
+                labels[hit] = np.asarray(index, np.int64)[best[hit]]
             sem.update(pts, labels)
         with timed(memory, "occupancy_update"):
             memory.occupancy.update(obs)

@@ -64,7 +64,7 @@ class PRPReasoner(Reasoner):
         """Detections as candidate regions: most attractive label first, then largest."""
         if len(det) == 0:
             return []
-        areas = np.count_nonzero(det.masks.reshape(len(det), -1), axis=1)
+        areas = det.areas()
         attr = np.array([attraction.get(lbl, 0.0) for lbl in det.labels])
         return [candidate_from_detection(det, int(i), obs) for i in np.lexsort((-areas, -attr))[: self.cfg.max_candidates]]
 
