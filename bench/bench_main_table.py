@@ -8,7 +8,9 @@ sweep runs them one after the other the same way), times each, then prints the w
 method, the sum, the extrapolation to 605 tasks (linear in the number of tasks: episodes are
 independent) and SR / SPL / MSS / NE per method. Extra ARGS go to avos (e.g. `dataset.seed=3`). The task subset is the dataset's first N after its own ordering, so
 difficulties are mixed like the full set only if the dataset interleaves them; the script
-prints the difficulty mix it ran.
+prints the difficulty mix it ran. The offline reasoner keeps its OCR readings on disk
+(`llm.ocr_cache`), so a run after another on the same tasks reads less and is faster (its
+results are the same); pass `llm.ocr_cache=false` to time every reading.
 """
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ the frame cache), oracle (`target_visible` and `target_pixels`), privileged (the
 and its hand-over), segment (the segmenter), perceive (the perceiver's own work: maps), reason
 (the reasoner's own work), llm (`LLM.ask`: the offline reasoner's identification, GrabCut
 included), grabcut (cv2.grabCut, wherever it is called), ocr (the offline reasoner's PP-OCR
-engine, each reading it runs), plan (the planner's own work), runner
+engine, each reading it runs; its disk store is off here, `llm.ocr_cache=false`), plan (the planner's own work), runner
 (the rest of the step), write (EpisodeResult.to_dict + a results.jsonl append with fsync, per
 step), setup (reset of simulator and agent, per step). All in ms per step, means over the steps flown;
 `step median` is the median wall time of one step (from one `act` to the next, the last to the
@@ -122,7 +122,9 @@ def profile(agent: str, tasks, extra: list[str], timers: Timers) -> tuple[int, f
     from avos_plugins.citysim import city as city_mod
     from avos_plugins.citysim import raster, render
 
-    cfg = cli._compose([f"agent={agent}", "dataset=citysim_mini", "dataset.progress=false", "runner.progress=false", *extra])
+    # the engine is what is timed: readings on disk from an earlier run would skip it
+    cfg = cli._compose([f"agent={agent}", "dataset=citysim_mini", "dataset.progress=false", "runner.progress=false",
+                        "llm.ocr_cache=false", *extra])
     rc = runner_config(cfg)
     llm = build("llm", cfg.llm, "llm") if cfg.get("llm") is not None else None
     seg = build("segmenter", cfg.segmenter, "segmenter") if cfg.get("segmenter") is not None else None

@@ -112,3 +112,40 @@ def test_a_named_neighbour_read_from_afar_is_flown_to():
     assert llm.landmark(view, text, [near]) == -1  # already beside it: the view decides, nothing to fly to
     assert OfflineLLM(OfflineConfig(landmarks=False)).landmark(view, text, [far]) == -1
 
+
+
+def test_readings_on_disk_serve_a_later_reader_the_same_answer(tmp_path, monkeypatch):
+    monkeypatch.setenv("AVOS_CACHE", str(tmp_path))
+    first = TextReader(store=True)
+    first.counters = Counter()
+    lines = first.read(sign("JADE MART"))
+    blank = first.read(np.full((70, 360, 3), 90, np.uint8))
+    assert lines and blank == [] and first.store.path.parent == tmp_path / "ocr"
+
+    later = TextReader(store=True)  # another process's or run's reader: an empty memory cache
+    later.counters = Counter()
+
+    def no_engine(rgb):
+        raise AssertionError("the store should have answered")
+
+    later._run = no_engine
+    assert later.read(sign("JADE MART")) == lines and later.read(np.full((70, 360, 3), 90, np.uint8)) == []
+    assert later.counters["ocr_calls"] == first.counters["ocr_calls"] == 2  # counted as asked, served or not
+    assert all(type(t) is str and type(c) is float for t, c in later.read(sign("JADE MART")))
+
+
+def test_the_store_is_named_by_the_engine_and_a_broken_one_is_skipped(tmp_path, monkeypatch):
+    from avos_plugins.offline_llm import ocr
+
+    monkeypatch.setenv("AVOS_CACHE", str(tmp_path))
+    here = TextReader(0.6, store=True).store.path
+    assert here == TextReader(0.6, store=True).store.path
+    assert TextReader(0.5, store=True).store.path != here  # another minimum confidence kept
+    monkeypatch.setitem(ocr.ENGINE_OPTIONS, "det_limit_side_len", 736)
+    assert TextReader(0.6, store=True).store.path != here  # another engine option
+    monkeypatch.setattr(ocr, "_cpu_features", lambda: "SSE2")
+    monkeypatch.setitem(ocr.ENGINE_OPTIONS, "det_limit_side_len", 960)
+    assert TextReader(0.6, store=True).store.path != here  # another instruction set
+    (tmp_path / "ocr").write_text("not a folder")  # nothing can be stored there
+    reader = TextReader(store=True)
+    assert reader.read(sign("JADE MART")) and reader.store.broken

@@ -1,6 +1,6 @@
 """What citysim computes once and keeps on disk: built cities and generated benchmarks.
 
-Both live under `cache_root()` ($AVOS_CACHE, else ~/.cache/avos) and are keyed by a digest of
+Both live under `avos_core.cachedir.cache_root()` ($AVOS_CACHE, else ~/.cache/avos) and are keyed by a digest of
 the sources that made them, so an edit to citysim can never serve a stale city or task file.
 """
 from __future__ import annotations
@@ -13,14 +13,9 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable, Optional
 
+from avos_core.cachedir import cache_root
+
 CITYSIM_DIR = Path(__file__).resolve().parent
-
-
-def cache_root(cfg_dir: str = "") -> Path:
-    if cfg_dir:
-        return Path(cfg_dir).expanduser()
-    env = os.environ.get("AVOS_CACHE")
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "avos"
 
 
 @functools.lru_cache(maxsize=None)

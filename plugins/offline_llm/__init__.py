@@ -15,7 +15,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from avos_core.config import InvalidConfig, one_of
+from avos_core.config import InvalidConfig, one_of, result_neutral
 from avos_core.errors import AvosError
 from avos_core.hookspecs import hookimpl
 from avos_core.interfaces import LLM
@@ -60,6 +60,7 @@ class OfflineConfig:
     ocr_min_height: int = 10  # pixels a candidate's box must be tall for its lettering to be read
     ocr_min_score: float = 0.15  # appearance score a candidate needs before it is worth reading
     ocr_per_view: int = 2  # candidates read per view at most, best-scored first (a reading costs ~0.1 s)
+    ocr_cache: bool = result_neutral(True)  # keep readings on disk ($AVOS_CACHE/ocr, else ~/.cache/avos/ocr) for later processes and runs
     name_match: float = 0.75  # fuzzy match of a reading with the target's name that counts as the name
     name_score: float = 0.9  # score of a candidate showing the target's name
     unread_threshold: float = 0.85  # score a named target needs when its name was not read on it (out of view, too small)
@@ -89,7 +90,7 @@ class OfflineLLM(LLM):
         self.inspiration = cfg.inspiration
         self.text = TextRules(cfg)
         self.images = ImageMatcher(cfg)
-        self.reader = TextReader()
+        self.reader = TextReader(store=cfg.ocr_cache)
         self.decisions = Decisions(cfg, self.images, self.reader)
         # concurrent episode slots share this object: its caches and the ORB detector are not
         # thread-safe, and offline answers are CPU-bound, so serialising them costs nothing

@@ -72,7 +72,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 def cmd_path(args: argparse.Namespace) -> int:
     from avos_plugins.citysim.benchmark.dataset import ensure_generated
-    from avos_plugins.citysim.cache import cache_root
+    from avos_core.cachedir import cache_root
 
     print(ensure_generated(args.size, args.subset, args.seed, cache_root(args.cache_dir), args.workers,
                            not args.no_progress))

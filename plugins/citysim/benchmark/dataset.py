@@ -8,13 +8,14 @@ from dataclasses import dataclass, field
 from typing import Optional
 from pathlib import Path
 
+from avos_core.cachedir import cache_root
 from avos_core.config import DatasetConfig, InvalidConfig, result_neutral
 from avos_core.interfaces import Dataset
 from avos_core.tasks import load_task_file
 from avos_core.types import Task
 
 from avos_plugins.citysim.benchmark.plan import FILES_VERSION, GENERATOR_VERSION
-from avos_plugins.citysim.cache import CITYSIM_DIR, cache_root, sources_digest
+from avos_plugins.citysim.cache import CITYSIM_DIR, sources_digest
 
 
 @dataclass
