@@ -55,6 +55,13 @@ def name_match(read: str, name: str) -> float:
     return max(difflib.SequenceMatcher(None, a[i:i + n], b).ratio() for i in range(len(a) - n + 1))
 
 
+def _version(dist: str) -> str:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:  # no engine: `TextReader._load` says so when a reading is asked
+        return "missing"
+
+
 def _cpu_features() -> str:
     try:
         from numpy._core._multiarray_umath import __cpu_features__ as feats
@@ -75,7 +82,7 @@ class ReadingStore:
     """
 
     def __init__(self, folder: Path, min_score: float):
-        versions = [importlib.metadata.version(d) for d in ("rapidocr-onnxruntime", "onnxruntime")]
+        versions = [_version(d) for d in ("rapidocr-onnxruntime", "onnxruntime")]
         ident = repr((versions, sorted(ENGINE_OPTIONS.items()), min_score, platform.machine(), _cpu_features()))
         self.path = Path(folder) / f"readings-{hashlib.sha256(ident.encode()).hexdigest()[:12]}.sqlite"
         self._db: Optional[sqlite3.Connection] = None
