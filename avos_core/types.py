@@ -279,24 +279,23 @@ class Detections:
     def pixel_detection(self) -> np.ndarray:
         """H x W int64: the detection each pixel shows, -1 where none does. Where masks overlap,
         the higher score wins, and on equal scores the later detection."""
-        if self.index is not None:
-            return self.index.astype(np.int64)
-        out = np.full(self.shape, -1, np.int64)
-        for k in np.argsort(self.scores, kind="stable"):
-            out[self.masks[k]] = k
-        return out
+        return self._per_pixel(np.arange(len(self), dtype=np.int64))
 
     def label_image(self, classes: list[str]) -> np.ndarray:
         """H x W int32 image of indices into `classes`, -1 where nothing was detected. Labels not in
         `classes` paint nothing; where masks overlap, the higher score wins (the later on a tie)."""
         where = {c: i for i, c in enumerate(classes)}
-        if self.index is not None:
-            lut = np.array([-1] + [where.get(lbl, -1) for lbl in self.labels], np.int32)
-            return lut[self.index + 1]
-        out = np.full(self.shape, -1, np.int32)
+        return self._per_pixel(np.array([where.get(lbl, -1) for lbl in self.labels], np.int32))
+
+    def _per_pixel(self, values: np.ndarray) -> np.ndarray:
+        """`values[k]` of the detection k each pixel shows (-1 where none does); a detection whose
+        value is -1 paints nothing, so a less confident one under it shows through."""
+        if self.index is not None:  # masks that never overlap: one lookup
+            return np.concatenate([np.full(1, -1, values.dtype), values])[self.index + 1]
+        out = np.full(self.shape, -1, values.dtype)
         for k in np.argsort(self.scores, kind="stable"):
-            if self.labels[k] in where:
-                out[self.masks[k]] = where[self.labels[k]]
+            if values[k] >= 0:
+                out[self.masks[k]] = values[k]
         return out
 
 
