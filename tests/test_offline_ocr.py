@@ -53,12 +53,12 @@ def test_reader_reads_rendered_lettering_and_counts_its_calls():
     assert reader.counters["ocr_calls"] == 3 and fresh.counters["ocr_calls"] == 1
 
 
-def _view_with(sign_img: np.ndarray) -> tuple[np.ndarray, Candidate]:
+def _view_with(sign_img: np.ndarray, label: str = "signboard") -> tuple[np.ndarray, Candidate]:
     view = np.full((480, 640, 3), 120, np.uint8)
     view[200:270, 140:500] = sign_img
     mask = np.zeros((480, 640), bool)
     mask[200:270, 140:500] = True
-    return view, Candidate((140, 200, 500, 270), "signboard", 1.0, 12.0, mask, (12.0, 0.0, 0.0), None, 8.0)
+    return view, Candidate((140, 200, 500, 270), label, 1.0, 12.0, mask, (12.0, 0.0, 0.0), None, 8.0)
 
 
 def test_a_named_target_is_identified_only_where_its_name_reads():
@@ -73,6 +73,36 @@ def test_a_named_target_is_identified_only_where_its_name_reads():
     assert not ok2 and conf2 < llm.cfg.identify_threshold  # same colours, other lettering: counter-evidence
     _, plain, _ = OfflineLLM(OfflineConfig(ocr=False)).identify(target, wrong, text, "sign", [cand2])
     assert conf2 == pytest.approx(plain * llm.cfg.name_mismatch)  # the colour score, cut by the wrong lettering
+
+
+def test_small_print_on_which_nothing_is_legible_neither_shows_nor_denies_the_name():
+    text = "A billboard advertising JADE MART"
+    blank = np.full((70, 360, 3), (40, 40, 160), np.uint8)  # its lettering too small to read from here
+    view, cand = _view_with(blank, "billboard")
+    strict = dict(unread_threshold=0.95)  # the blank face matches its picture at 0.93
+    ok, conf, _ = OfflineLLM(OfflineConfig(**strict)).identify(blank, view, text, "billboard", [cand])
+    assert ok and conf < 0.95  # read, nothing legible: judged by its looks, not held to unread_threshold
+    assert not OfflineLLM(OfflineConfig(**strict, illegible_ok=False)).identify(blank, view, text, "billboard", [cand])[0]
+    # not read at all (no reading budget left in this view): its name may be there, unseen
+    assert not OfflineLLM(OfflineConfig(**strict, ocr_per_view=0)).identify(blank, view, text, "billboard", [cand])[0]
+    wrong, cand2 = _view_with(sign("CITY BANK"), "billboard")
+    assert not OfflineLLM(OfflineConfig(**strict)).identify(blank, wrong, text, "billboard", [cand2])[0]  # other lettering
+    # a signboard's face is its lettering: nothing legible on it is no licence to skip the name
+    board, cand3 = _view_with(blank)
+    assert not OfflineLLM(OfflineConfig(**strict)).identify(blank, board, "A blue signboard with the words JADE MART",
+                                                            "sign", [cand3])[0]
+
+
+def test_a_named_shop_is_a_shop_whatever_its_signboard():
+    from avos_plugins.offline_llm.text import target_class
+
+    assert target_class("A gym named Green Leaf Fitness with a blue signboard", "shop") == "shop"
+    assert target_class("A bank named City Bank with a red signboard", "shop") == "shop"
+    assert target_class("A red sign with the word BANK in white on it", None) == "sign"
+    llm = OfflineLLM(OfflineConfig())
+    text = "A bank named City Bank with a red signboard"
+    assert llm.target_like("shop", text, "shop") and llm.target_like("signboard", text, "shop")  # its name's carrier
+    assert not llm.target_like("billboard", text, "shop")  # a billboard advertising City Bank is not the bank
 
 
 @pytest.mark.parametrize("text, classes", [

@@ -63,6 +63,7 @@ class OfflineConfig:
     ocr_cache: bool = result_neutral(True)  # keep readings on disk ($AVOS_CACHE/ocr, else ~/.cache/avos/ocr) for later processes and runs
     name_match: float = 0.75  # fuzzy match of a reading with the target's name that counts as the name
     name_score: float = 0.9  # score of a candidate showing the target's name
+    illegible_ok: bool = True  # a poster or billboard on which nothing at all was read needs identify_threshold, not unread_threshold (its lettering is small print)
     unread_threshold: float = 0.85  # score a named target needs when its name was not read on it (out of view, too small)
     name_mismatch: float = 0.1  # factor on a candidate showing other lettering than the target's name
     landmarks: bool = True  # read lettered candidates for the neighbours the text names ("next to Metro Pharmacy") and fly to one read (with `ocr`)

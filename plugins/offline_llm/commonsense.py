@@ -29,7 +29,7 @@ WORDS = {
     "truck": "truck", "pickup": "truck", "pickup truck": "truck", "van": "truck", "jeep": "jeep", "suv": "jeep",
     "vehicle": "car", "building": "building", "buildings": "building", "house": "building", "tower": "building",
     "wall": "building", "window": "building", "floor": "building", "residential": "building", "office": "building",
-    "shop": "shop", "store": "shop", "cafe": "shop", "coffee": "shop", "restaurant": "shop", "bank": "signboard",
+    "shop": "shop", "store": "shop", "cafe": "shop", "coffee": "shop", "restaurant": "shop", "bank": "shop",
     "supermarket": "shop", "mart": "shop", "familymart": "shop", "books": "signboard", "signboard": "signboard",
     "shop sign": "signboard", "billboard": "billboard", "advertisement": "billboard", "poster": "poster",
     "sign": "sign", "signs": "sign", "road sign": "sign", "traffic sign": "sign", "pole": "pole",
@@ -76,6 +76,13 @@ NEAR = {
 # objects that are a face on a wall or a stand: their centre is where the view's range ends, not
 # half their width behind it, as for a building or a vehicle
 FLAT = ("shop", "signboard", "sign", "billboard", "poster")
+
+# faces whose lettering is a small part of them (a poster's title, an advert's slogan): unreadable
+# at confirmation range even when the face fills a good part of the view
+SMALL_PRINT = ("poster", "billboard")
+
+# a part a segmenter labels apart from the target, that shows the target's name: a shop's signboard
+PARTS = {"shop": ("signboard",)}
 
 LOOK_ALIKE = (
     ("car", "police car", "jeep", "truck"),

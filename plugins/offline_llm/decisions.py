@@ -27,6 +27,7 @@ class Decisions:
         self.reader = reader
         self._last_scored: Optional[tuple] = None
         self._named: set[int] = set()  # candidates of the last scored view whose lettering read as the target's name
+        self._illegible: set[int] = set()  # posters and billboards of the last scored view on which nothing could be read
 
     def target_like(self, label: str, text: str, category: Optional[str]) -> bool:
         target = target_class(text, category)
@@ -34,7 +35,7 @@ class Decisions:
         if low in CS.CATEGORY_CLASSES and low not in CS.CLASSES:
             return target in CS.CATEGORY_CLASSES[low]
         c = canonical(low)
-        return c is not None and (c == target or c in look_alikes(target))
+        return c is not None and (c == target or c in look_alikes(target) or c in CS.PARTS.get(target or "", ()))
 
     def floors_agreement(self, text: str, candidate: Any) -> float:
         """1 unless the text gives the floors of a building and the candidate's whole height is in
@@ -91,7 +92,7 @@ class Decisions:
         if last is not None and len(last[0]) == len(key) and all(a is b for a, b in zip(last[0], key)):
             return last[1]
         out = []
-        self._named = set()
+        self._named, self._illegible = set(), set()
         if target_image is not None:
             area_view = float(view.shape[0] * view.shape[1])
             for i, c in enumerate(candidates):
@@ -132,6 +133,8 @@ class Decisions:
                 self._named.add(i)
             elif best < 0.5 and any(len(squash(t)) >= 3 for t in lines):
                 out[i] *= cfg.name_mismatch
+            elif not lines and canonical(candidates[i].label) in CS.SMALL_PRINT:
+                self._illegible.add(i)
         return [(i, out[i]) for i, _ in scored]
 
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
@@ -150,9 +153,12 @@ class Decisions:
             if score * trust > best:
                 best, best_i, best_ok = score * trust, i, d is not None and d <= reach
         need = self.cfg.identify_threshold
-        if self.cfg.ocr and own_name(text) and best_i not in self._named:
+        if self.cfg.ocr and own_name(text) and best_i not in self._named \
+                and not (self.cfg.illegible_ok and best_i in self._illegible):
             # a model would not call "Jade Mart" found before reading the sign, unless the sign is
-            # out of view (a facade name seen from below) and everything else matches
+            # out of view (a facade name seen from below) and everything else matches; a face in
+            # view on which no letter is legible (a poster's title is 3 pixels tall at 13 m, and the
+            # level camera loses the poster nearer) neither shows nor denies the name
             need = self.cfg.unread_threshold
         return best_ok and best >= need, float(best), best_i
 

@@ -32,10 +32,16 @@ def canonical(label: str) -> Optional[str]:
     return found[-1][1] if found else None
 
 
+_NAMED_RE = re.compile(r"\b(?:named|called)\b")
+
+
 def target_class(text: str, category: Optional[str]) -> Optional[str]:
-    """The class the target itself belongs to: the first class named that the category allows."""
+    """The class the target itself belongs to: the first class named that the category allows; in
+    "A gym named Green Leaf Fitness with a blue signboard" only the words before "named" say what
+    the target is (the signboard is a part of it, the name a name)."""
     allowed = CS.CATEGORY_CLASSES.get(category or "", ())
-    mentions = classes_in(text)
+    named = _NAMED_RE.search(text)
+    mentions = classes_in(text[: named.start()] if named else text)
     for _, c in mentions:
         if not allowed or c in allowed:
             return c
