@@ -111,6 +111,32 @@ def test_floors_check_uses_the_height_in_view(llm):
     assert llm.floors_agreement("A grey building", building(30.0)) == 1.0
 
 
+def test_a_candidate_near_by_needs_what_the_text_puts_beside_the_target(llm):
+    from avos_plugins.offline_llm.text import neighbour_classes
+
+    assert neighbour_classes("A silver cabinet beside the lawn") == {"lawn"}
+    assert neighbour_classes("A red fire hydrant next to Sunny Hotel") == {"shop", "signboard"}
+    assert neighbour_classes("A poster about pipeline repair posted on a wall on the grey 3-storey building") == set()
+    text = "A silver cabinet beside the lawn"
+
+    def region(label, box, d, left=0.0):
+        return Candidate(box, label, 1.0, d, None, (d, left, 0.0))
+
+    cabinet = region("cabinet", (300, 300, 340, 360), 10.0)
+    lawn_at_side = Candidate((554, 415, 640, 480), "lawn", 1.0, 11.0, None, (10.0, -4.0, 0.0))  # 4 m off, 200 px in the picture
+    lawn_beside = region("lawn", (330, 350, 600, 420), 12.0, -30.0)  # a wide lawn: its median point far off
+    lawn_far_off = region("lawn", (0, 0, 100, 60), 12.0, 11.0)  # other side of the view, 11 m to the left
+    lawn_behind = region("lawn", (330, 350, 600, 420), 60.0)  # beside it in the picture, far behind it
+    assert llm.decisions.context_agreement(text, cabinet, [cabinet, lawn_beside]) == 1.0
+    assert llm.decisions.context_agreement(text, cabinet, [cabinet, lawn_at_side]) == 1.0
+    for others in ([], [lawn_far_off], [lawn_behind], [region("tree", lawn_beside.box, 12.0)]):
+        assert llm.decisions.context_agreement(text, cabinet, [cabinet, *others]) == llm.cfg.context_missing < 1.0
+    far = region("cabinet", (300, 300, 310, 315), 40.0)
+    assert llm.decisions.context_agreement(text, far, [far]) == 1.0  # from afar a neighbour may not be segmented yet
+    assert llm.decisions.context_agreement("A silver cabinet", cabinet, [cabinet]) == 1.0
+    assert OfflineLLM(OfflineConfig(context_missing=1.0)).decisions.context_agreement(text, cabinet, [cabinet]) == 1.0
+
+
 def test_a_target_seen_from_afar_is_approached_not_confirmed(llm):
     target, _ = scene_with((200, 30, 30))
     red, mask = scene_with((200, 30, 30))

@@ -49,6 +49,8 @@ class OfflineConfig:
     storey_tolerance: float = 0.35  # relative height error at which the floor check rejects a building
     cut_height_margin: float = 1.0  # a building cut off by the image edge whose part in view exceeds its floors' height x (1 + storey_tolerance) x this is ruled out; 0: off
     far_shorter_ok: bool = True  # beyond confirm_distance a building that looks shorter than its floors is not ruled out (nearer roofs hide its base)
+    context_missing: float = 0.7  # factor on a candidate within confirm_distance when nothing the text puts beside the target ("beside the lawn") is in view next to it; 1: off
+    context_radius: float = 10.0  # metres between a candidate and a neighbour beside it (median points; ranges, for regions next to it in the picture)
     inspiration: float = 1.0  # probability that a planning answer follows the exploration advice when the prompt carries it (the IPT "Inspiration"), before the exploitation advice
     default_action: str = one_of("forward", DEFAULT_ACTIONS)  # when no advice is taken: forward (Go Forward if feasible) or random
     mention_attraction: float = 0.8  # attraction of a class the target text mentions ("next to the wall")

@@ -15,7 +15,8 @@ from avos_core.types import Action
 from avos_plugins.offline_llm import commonsense as CS
 from avos_plugins.offline_llm.matching import ImageMatcher
 from avos_plugins.offline_llm.ocr import TextReader, name_match, squash
-from avos_plugins.offline_llm.text import LETTERED, canonical, context_names, floors_named, look_alikes, own_name, target_class
+from avos_plugins.offline_llm.text import (LETTERED, canonical, context_names, floors_named, look_alikes, neighbour_classes,
+                                           own_name, target_class)
 
 
 class Decisions:
@@ -75,6 +76,31 @@ class Decisions:
         seen = float(np.median(cols)) * offset[0] / (0.5 * mask.shape[1])
         return 0.0 if seen > want * (1.0 + self.cfg.storey_tolerance) * margin else 1.0
 
+    def context_agreement(self, text: str, candidate: Any, candidates: Sequence[Any]) -> float:
+        """1 unless the text puts the target beside something (`text.neighbour_classes`), the
+        candidate is within `confirm_distance`, and no other region of such a class lies next to
+        it in the view (median points within `context_radius`, or boxes within one candidate size
+        of each other at ranges within it: a lawn's median point may be far from its edge): then
+        `context_missing`. From afar a neighbour may not be segmented yet."""
+        want = neighbour_classes(text) if self.cfg.context_missing < 1.0 else set()
+        d = self.centre_range(candidate)
+        if not want or d is None or d > self.cfg.confirm_distance:
+            return 1.0
+        x0, y0, x1, y1 = candidate.box
+        m = max(x1 - x0, y1 - y0)
+        for o in candidates:
+            if o is candidate or canonical(o.label) not in want:
+                continue
+            r = self.cfg.context_radius
+            if o.offset is not None and candidate.offset is not None \
+                    and float(np.linalg.norm(np.subtract(o.offset, candidate.offset))) <= r:
+                return 1.0
+            a0, b0, a1, b1 = o.box
+            beside = a0 <= x1 + m and a1 >= x0 - m and b0 <= y1 + m and b1 >= y0 - m
+            if beside and (o.distance is None or abs(o.distance - candidate.distance) <= r):
+                return 1.0
+        return self.cfg.context_missing
+
     @staticmethod
     def centre_range(c: Any) -> Optional[float]:
         """Metres to the object's centre: the measured range for a flat object (a sign, a shop
@@ -102,7 +128,7 @@ class Decisions:
                 area = float(c.mask.sum()) if c.mask is not None else max(0.0, (x1 - x0) * (y1 - y0))
                 size = min(1.0, area / (self.cfg.min_region_fraction * area_view))
                 out.append((i, self.matcher.appearance(target_image, view, c.box, c.mask, text) * size
-                            * self.floors_agreement(text, c)))
+                            * self.floors_agreement(text, c) * self.context_agreement(text, c, candidates)))
         if self.cfg.ocr:
             out = self.read_names(view, text, candidates, out)
         self._last_scored = (key, out)

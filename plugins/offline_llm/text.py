@@ -167,3 +167,19 @@ def named_neighbour_classes(text: str) -> set[str]:
             continue
         out |= {"building"} if m.group(0).startswith("on ") else set(_NAMED_NEIGHBOUR)
     return out
+
+
+_BESIDE_RE = re.compile(r"\b(?:next to|beside|near|in front of|behind|parked in|in the)\b")
+_EVERYWHERE = ("building", "road", "sidewalk")  # in every street view: no evidence either way
+
+
+def neighbour_classes(text: str) -> set[str]:
+    """Classes the text puts beside the target ("beside the lawn", "next to a white car", "next to
+    Sunny Hotel": a shop or its signboard), which a view of the target up close shows too;
+    buildings, roads and sidewalks are left out (every street view has them), and so is what the
+    target is "on" (a poster on a wall)."""
+    m = _BESIDE_RE.search(text)
+    if not m:
+        return set()
+    rest = text[m.start():]
+    return ({c for _, c in classes_in(rest)} | named_neighbour_classes(rest)) - set(_EVERYWHERE)
