@@ -103,6 +103,14 @@ def test_a_named_shop_is_a_shop_whatever_its_signboard():
     text = "A bank named City Bank with a red signboard"
     assert llm.target_like("shop", text, "shop") and llm.target_like("signboard", text, "shop")  # its name's carrier
     assert not llm.target_like("billboard", text, "shop")  # a billboard advertising City Bank is not the bank
+    # its name is on its signboard, in view with the front: a front matching its picture is not enough
+    blank = np.full((70, 360, 3), (40, 40, 160), np.uint8)
+    front, cand = _view_with(blank, "shop")
+    assert cand.distance <= llm.cfg.confirm_distance
+    ok, conf, _ = llm.identify(blank, front, "A bank named City Bank", "shop", [cand])  # no colour named
+    assert not ok and conf > llm.cfg.unread_threshold
+    board, cand2 = _view_with(sign("CITY BANK"))
+    assert llm.identify(sign("CITY BANK"), board, text, "shop", [cand2])[0]  # read on its signboard: found
 
 
 @pytest.mark.parametrize("text, classes", [
