@@ -87,11 +87,10 @@ class Decisions:
         if not want or d is None or d > self.cfg.confirm_distance:
             return 1.0
         x0, y0, x1, y1 = candidate.box
-        m = max(x1 - x0, y1 - y0)
+        m, r = max(x1 - x0, y1 - y0), self.cfg.context_radius
         for o in candidates:
             if o is candidate or canonical(o.label) not in want:
                 continue
-            r = self.cfg.context_radius
             if o.offset is not None and candidate.offset is not None \
                     and float(np.linalg.norm(np.subtract(o.offset, candidate.offset))) <= r:
                 return 1.0
