@@ -123,8 +123,8 @@ def profile(agent: str, tasks, extra: list[str], timers: Timers) -> tuple[int, f
     from avos_plugins.citysim import raster, render
 
     # the engine is what is timed: readings on disk from an earlier run would skip it
-    cfg = cli._compose([f"agent={agent}", "dataset=citysim_mini", "dataset.progress=false", "runner.progress=false",
-                        "llm.ocr_cache=false", *extra])
+    cfg = cli._compose(cli.complete_overrides([f"agent={agent}", "dataset=citysim_mini", "dataset.progress=false",
+                                               "runner.progress=false", "llm.ocr_cache=false", *extra]))
     rc = runner_config(cfg)
     llm = build("llm", cfg.llm, "llm") if cfg.get("llm") is not None else None
     seg = build("segmenter", cfg.segmenter, "segmenter") if cfg.get("segmenter") is not None else None
@@ -208,7 +208,7 @@ def main() -> None:
         _one_blas_thread()
     if a.renderer:
         extra = [f"simulator.renderer={a.renderer}", *extra]
-    cfg = cli._compose(["dataset=citysim_mini", "dataset.progress=false", *extra])
+    cfg = cli._compose(cli.complete_overrides(["dataset=citysim_mini", "dataset.progress=false", *extra]))
     all_tasks = build("dataset", cfg.dataset, "dataset").load()
     by_scene: dict[str, list] = defaultdict(list)
     for t in all_tasks:
