@@ -187,3 +187,24 @@ def test_the_store_is_named_by_the_engine_and_a_broken_one_is_skipped(tmp_path, 
     (tmp_path / "ocr").write_text("not a folder")  # nothing can be stored there
     reader = TextReader(store=True)
     assert reader.read(sign("JADE MART")) and reader.store.broken
+
+
+def test_a_neighbour_named_by_name_is_read_beside_the_candidate():
+    llm = OfflineLLM(OfflineConfig())
+    text = "A red fire hydrant next to Sunny Hotel"
+    hydrant = Candidate((300, 300, 330, 360), "fire hydrant", 1.0, 10.0, None, (10.0, 0.0, -3.0))
+
+    def beside(board):
+        view = np.full((480, 640, 3), 120, np.uint8)
+        view[200:270, 140:500] = board
+        return view, Candidate((140, 200, 500, 270), "signboard", 1.0, 12.0, None, (12.0, 1.0, 0.0))
+
+    miss = llm.cfg.context_missing
+    right, board = beside(sign("SUNNY HOTEL"))
+    assert llm.decisions.context_agreement(text, hydrant, [hydrant, board], right) == 1.0
+    wrong, board = beside(sign("CITY BANK"))
+    assert llm.decisions.context_agreement(text, hydrant, [hydrant, board], wrong) == miss < 1.0
+    assert llm.decisions.context_agreement(text, hydrant, [hydrant, board]) == 1.0  # no view: the class check alone
+    blank, board = beside(np.full((70, 360, 3), (40, 40, 160), np.uint8))
+    assert llm.decisions.context_agreement(text, hydrant, [hydrant, board], blank) == 1.0  # nothing legible: no evidence
+    assert OfflineLLM(OfflineConfig(ocr=False)).decisions.context_agreement(text, hydrant, [hydrant, board], wrong) == 1.0

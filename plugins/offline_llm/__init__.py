@@ -49,7 +49,7 @@ class OfflineConfig:
     storey_tolerance: float = 0.35  # relative height error at which the floor check rejects a building
     cut_height_margin: float = 1.0  # a building cut off by the image edge whose part in view exceeds its floors' height x (1 + storey_tolerance) x this is ruled out; 0: off
     far_shorter_ok: bool = True  # beyond confirm_distance a building that looks shorter than its floors is not ruled out (nearer roofs hide its base)
-    context_missing: float = 0.7  # factor on a candidate within confirm_distance when nothing the text puts beside the target ("beside the lawn") is in view next to it; 1: off
+    context_missing: float = 0.7  # factor on a candidate in confirmation range when nothing the text puts beside the target ("beside the lawn") is in view next to it, or its lettering names another than "next to Sunny Hotel"; 1: off
     context_radius: float = 10.0  # metres between a candidate and a neighbour beside it (median points; ranges, for regions next to it in the picture)
     inspiration: float = 1.0  # probability that a planning answer follows the exploration advice when the prompt carries it (the IPT "Inspiration"), before the exploitation advice
     default_action: str = one_of("forward", DEFAULT_ACTIONS)  # when no advice is taken: forward (Go Forward if feasible) or random
@@ -69,7 +69,7 @@ class OfflineConfig:
     unread_threshold: float = 0.85  # score a named target needs when its name was not read on it (out of view, too small)
     name_mismatch: float = 0.1  # factor on a candidate showing other lettering than the target's name
     landmarks: bool = True  # read lettered candidates for the neighbours the text names ("next to Metro Pharmacy") and fly to one read (with `ocr`)
-    landmark_per_view: int = 2  # lettered candidates read per view for a named neighbour, largest first
+    landmark_per_view: int = 2  # lettered candidates read per view for a named neighbour, largest first (to fly to it, or beside a candidate to check it)
 
     def validate(self) -> None:
         if not 0.0 < self.target_crop <= 1.0:

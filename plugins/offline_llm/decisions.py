@@ -76,29 +76,52 @@ class Decisions:
         seen = float(np.median(cols)) * offset[0] / (0.5 * mask.shape[1])
         return 0.0 if seen > want * (1.0 + self.cfg.storey_tolerance) * margin else 1.0
 
-    def context_agreement(self, text: str, candidate: Any, candidates: Sequence[Any]) -> float:
+    def context_agreement(self, text: str, candidate: Any, candidates: Sequence[Any],
+                          view: Optional[np.ndarray] = None) -> float:
         """1 unless the text puts the target beside something (`text.neighbour_classes`), the
-        candidate is within `confirm_distance`, and no other region of such a class lies next to
-        it in the view (median points within `context_radius`, or boxes within one candidate size
+        candidate is within `confirm_distance` + `confirm_slack`, and no other region of such a
+        class lies next to it in the view (median points within `context_radius`, or boxes within one candidate size
         of each other at ranges within it: a lawn's median point may be far from its edge): then
-        `context_missing`. From afar a neighbour may not be segmented yet."""
+        `context_missing`. From afar a neighbour may not be segmented yet. With the `view` (and
+        `ocr`), a neighbour named by name ("next to Sunny Hotel") is read: lettering beside the
+        candidate that reads as another name, and none as the named one, is `context_missing` too."""
         want = neighbour_classes(text) if self.cfg.context_missing < 1.0 else set()
         d = self.centre_range(candidate)
-        if not want or d is None or d > self.cfg.confirm_distance:
+        # as far as `identify` may confirm (its range stretches when no move gets nearer)
+        if not want or d is None or d > self.cfg.confirm_distance + self.cfg.confirm_slack:
             return 1.0
         x0, y0, x1, y1 = candidate.box
         m, r = max(x1 - x0, y1 - y0), self.cfg.context_radius
+        beside = []
         for o in candidates:
             if o is candidate or canonical(o.label) not in want:
                 continue
-            if o.offset is not None and candidate.offset is not None \
-                    and float(np.linalg.norm(np.subtract(o.offset, candidate.offset))) <= r:
-                return 1.0
             a0, b0, a1, b1 = o.box
-            beside = a0 <= x1 + m and a1 >= x0 - m and b0 <= y1 + m and b1 >= y0 - m
-            if beside and (o.distance is None or abs(o.distance - candidate.distance) <= r):
+            if (o.offset is not None and candidate.offset is not None
+                    and float(np.linalg.norm(np.subtract(o.offset, candidate.offset))) <= r) \
+                    or (a0 <= x1 + m and a1 >= x0 - m and b0 <= y1 + m and b1 >= y0 - m
+                        and (o.distance is None or abs(o.distance - candidate.distance) <= r)):
+                beside.append(o)
+        if not beside:
+            return self.cfg.context_missing
+        names = context_names(text) if view is not None and self.cfg.ocr else []
+        lettered = sorted((o for o in beside
+                           if canonical(o.label) in LETTERED and o.box[3] - o.box[1] >= self.cfg.ocr_min_height),
+                          key=lambda o: -(o.box[2] - o.box[0]) * (o.box[3] - o.box[1]))
+        other = False
+        for o in lettered[: self.cfg.landmark_per_view] if names else ():
+            best, elsewise, _ = self._reading(view, o.box, names)
+            if best >= self.cfg.name_match:
                 return 1.0
-        return self.cfg.context_missing
+            other = other or elsewise
+        return self.cfg.context_missing if other else 1.0
+
+    def _reading(self, view: np.ndarray, box: Any, names: Sequence[str]) -> tuple[float, bool, list[str]]:
+        """(best fuzzy match of the lettering read in `box` with any of `names`, whether it shows
+        other lettering: nothing near a name, three letters or more) and the lines read."""
+        lines = [t for t, _ in self.reader.read(view, box)]
+        best = max((name_match(t, n) for t in lines for n in names), default=0.0)
+        return best, best < 0.5 and any(len(squash(t)) >= 3 for t in lines), lines
 
     @staticmethod
     def centre_range(c: Any) -> Optional[float]:
@@ -127,7 +150,7 @@ class Decisions:
                 area = float(c.mask.sum()) if c.mask is not None else max(0.0, (x1 - x0) * (y1 - y0))
                 size = min(1.0, area / (self.cfg.min_region_fraction * area_view))
                 out.append((i, self.matcher.appearance(target_image, view, c.box, c.mask, text) * size
-                            * self.floors_agreement(text, c) * self.context_agreement(text, c, candidates)))
+                            * self.floors_agreement(text, c) * self.context_agreement(text, c, candidates, view)))
         if self.cfg.ocr:
             out = self.read_names(view, text, candidates, out)
         self._last_scored = (key, out)
@@ -151,12 +174,11 @@ class Decisions:
                 legible.append((score, -i, i))
         out = dict(scored)
         for _, _, i in sorted(legible, reverse=True)[: cfg.ocr_per_view]:
-            lines = [t for t, _ in self.reader.read(view, candidates[i].box)]
-            best = max((name_match(t, name) for t in lines), default=0.0)
+            best, other, lines = self._reading(view, candidates[i].box, (name,))
             if best >= cfg.name_match:
                 out[i] = max(out[i], cfg.name_score)
                 self._named.add(i)
-            elif best < 0.5 and any(len(squash(t)) >= 3 for t in lines):
+            elif other:
                 out[i] *= cfg.name_mismatch
             elif not lines and canonical(candidates[i].label) in CS.SMALL_PRINT:
                 self._illegible.add(i)
@@ -221,8 +243,7 @@ class Decisions:
                     and h >= cfg.ocr_min_height:
                 legible.append((-h * (c.box[2] - c.box[0]), i))
         for _, i in sorted(legible)[: cfg.landmark_per_view]:
-            lines = [t for t, _ in self.reader.read(view, candidates[i].box)]
-            if any(name_match(t, n) >= cfg.name_match for t in lines for n in names):
+            if self._reading(view, candidates[i].box, names)[0] >= cfg.name_match:
                 return i
         return -1
 
