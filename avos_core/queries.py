@@ -114,6 +114,12 @@ class Candidate:
     offset: Optional[tuple[float, float, float]] = None  # median (ahead, left, up) metres from the agent, level frame
     height: Optional[float] = None  # metres from the region's lowest to highest point; None when the view cuts it off
     width: Optional[float] = None  # horizontal extent of the region's points, metres
+    beyond: Optional[tuple[float, float, float]] = None  # no range (past the depth clip): (ahead, left, up) of the point at the clip on the region's middle ray
+
+    @property
+    def aim(self) -> Optional[tuple[float, float, float]]:
+        """Where to fly to reach the region: its offset, else the point at the depth clip toward it."""
+        return self.offset if self.offset is not None else self.beyond
 
     @property
     def reach(self) -> Optional[float]:
@@ -123,7 +129,8 @@ class Candidate:
 
     def describe(self) -> str:
         x0, y0, x1, y1 = (int(round(v)) for v in self.box)
-        d = f", about {self.distance:.0f} m away" if self.distance is not None else ""
+        d = f", about {self.distance:.0f} m away" if self.distance is not None else \
+            (f", beyond {np.linalg.norm(self.beyond):.0f} m" if self.beyond is not None else "")
         if self.offset is not None:
             a, l, u = self.offset
             d += (f" ({abs(a):.0f} m {'ahead' if a >= 0 else 'behind'}, {abs(l):.0f} m {'left' if l >= 0 else 'right'}, "

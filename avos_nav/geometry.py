@@ -60,6 +60,15 @@ def segment_blocked(points: np.ndarray, start: np.ndarray, end: np.ndarray, clea
     return bool(np.any(d2 < limit * limit)) if limit > 0 else False
 
 
+def ray_offset(u: float, v: float, intr: Intrinsics, pose: Pose, rng: float) -> tuple[float, float, float]:
+    """(ahead, left, up) metres, level body frame, of the point `rng` metres along the ray through
+    pixel (u, v): where a region past the depth sensor's clip lies, at the least."""
+    ray = np.array([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, 1.0])
+    w = (ray / np.linalg.norm(ray) * rng) @ pose.rotation().T
+    h = pose.heading()
+    return float(w[0] * h[0] + w[1] * h[1]), float(-w[0] * h[1] + w[1] * h[0]), float(w[2])
+
+
 def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.ndarray, max_depth: float = 100.0,
                     stride: int = 2) -> tuple[float | None, tuple[float, float, float] | None, float | None, float | None]:
     """Median straight-line range (metres) to the valid pixels of `mask`, the median offset of

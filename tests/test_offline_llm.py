@@ -230,3 +230,45 @@ def test_a_building_cut_off_by_the_view_is_ruled_out_when_its_visible_part_is_to
     below[20:, 100:300] = True  # cut at the bottom only: its rows may be a roof seen from above
     roof = Candidate((100, 20, 300, 480), "building", 1.0, 16.0, below, (16.0, 0.0, 0.0), None)
     assert llm.floors_agreement(text, roof) == 1.0
+
+
+def test_a_look_alike_past_the_depth_clip_is_flown_to_only_when_nothing_in_range_is(llm):
+    target, _ = scene_with((200, 30, 30))
+    red, mask = scene_with((200, 30, 30))
+    feasible = (Action.GO_FORWARD, Action.TURN_LEFT, Action.GO_LEFT, Action.GO_RIGHT)
+    # no range (past the clip): only the point on its ray at the clip, 100 m off to the left
+    far = Candidate((40, 30, 80, 70), "car", 0.9, None, mask, None, beyond=(70.0, 71.0, 2.0))
+    near = Candidate((40, 30, 80, 70), "car", 0.9, 40.0, mask, (40.0, -3.0, 0.0))
+
+    def ask(llm, *cands):
+        return llm.ask(PlanningQuery("a red car", red, feasible, target, "vehicle", None, None, list(cands), "stop",
+                                     "t", 0), Counter())
+
+    a = ask(llm, far)
+    assert (a.source, a.action, a.identified) == ("approach", Action.GO_LEFT, False)  # flown to, never confirmed
+    a = ask(llm, far, near)
+    assert (a.source, a.candidate, a.action) == ("approach", 1, Action.GO_FORWARD)  # a ranged sighting comes first
+    assert ask(OfflineLLM(OfflineConfig(far_sighting=False)), far).source != "approach"
+    assert far.aim == far.beyond and near.aim == near.offset
+
+
+def test_a_region_past_the_depth_clip_gets_the_point_on_its_ray_at_the_clip():
+    from avos_core.types import Detections, Intrinsics, Observation, Pose
+    from avos_nav.queries import candidate_from_detection
+
+    intr = Intrinsics(640, 480, 320.0, 320.0, 320.0, 240.0)
+    depth = np.full((480, 640), 100.0, np.float32)  # all past the clip
+    depth[:, :320] = 30.0  # the left half in range
+    pose = Pose(0.0, 0.0, 10.0, 90.0, 0.0)  # heading north
+    obs = Observation(np.zeros((480, 640, 3), np.uint8), depth, pose, intr, max_depth=100.0)
+    masks = np.zeros((2, 480, 640), bool)
+    masks[0, 230:250, 600:620] = True  # right of centre, on the horizon, no range
+    masks[1, 230:250, 100:120] = True  # in range
+    det = Detections(masks, np.array([[600, 230, 620, 250], [100, 230, 120, 250]], float), ["car", "car"],
+                     np.array([0.9, 0.9]))
+    far, near = candidate_from_detection(det, 0, obs), candidate_from_detection(det, 1, obs)
+    assert far.distance is None and far.offset is None
+    a, l, u = far.beyond
+    assert abs(np.hypot(np.hypot(a, l), u) - 100.0) < 1e-6 and a > 0 and l < 0 and abs(u) < 1.0  # ahead, to the right
+    assert abs(np.degrees(np.arctan2(-l, a)) - np.degrees(np.arctan2(290.0, 320.0))) < 0.1
+    assert near.beyond is None and near.offset is not None and near.aim == near.offset

@@ -38,6 +38,7 @@ class OfflineConfig:
     seed: int = 0  # seeds every random choice (with the task id and step the query carries)
     identify_threshold: float = 0.65  # confidence needed to call the target identified (calibrated on the development sample: 0.6 -> 4 false stops of 60, 0.65 -> 1)
     sight_threshold: float = 0.5  # score at which a candidate at any range is worth flying to (a false sighting costs steps, not the episode)
+    far_sighting: bool = True  # when nothing in range is sighted, fly along the ray toward a look-alike past the depth sensor's clip (no range)
     min_region_fraction: float = 0.0003  # a candidate smaller than this share of the view is trusted less
     confirm_slack: float = 3.0  # metres the confirmation range stretches when no move brings the UAV nearer (at most the 20 m success radius)
     confirm_distance: float = 17.0  # metres to the object's centre (`Decisions.centre_range`); farther ones are never confirmed (3 m inside the 20 m success radius: the range is estimated)

@@ -215,15 +215,21 @@ class Decisions:
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any]) -> int:
         """Index of the candidate beyond `confirm_distance`, with a range, that looks like the target (score over
-        `sight_threshold`), -1 when none: what a model would fly closer to before confirming."""
+        `sight_threshold`), -1 when none: what a model would fly closer to before confirming. With
+        `far_sighting`, when none has a range, the best one past the depth sensor's clip (`beyond`)."""
         def judged(i: int) -> bool:  # in confirmation range and not identified: flying to it shows nothing new
             d = self.centre_range(candidates[i])
             return d is not None and d <= self.cfg.confirm_distance
 
         # a region beyond the depth sensor has no offset to fly along: were it ranked, it would
         # hide a nearer one that can be approached
-        scored = [(score, i) for i, score in self.scored(target_image, view, text, category, candidates)
-                  if score >= self.cfg.sight_threshold and not judged(i) and candidates[i].offset is not None]
+        scored = [(score, i, candidates[i].offset is not None)
+                  for i, score in self.scored(target_image, view, text, category, candidates)
+                  if score >= self.cfg.sight_threshold and not judged(i)
+                  and (candidates[i].offset is not None or (self.cfg.far_sighting and candidates[i].beyond is not None))]
+        ranged = [(score, i) for score, i, has in scored if has]
+        if ranged:
+            return max(ranged)[1]
         return max(scored)[1] if scored else -1
 
     def landmark(self, view: np.ndarray, text: str, candidates: Sequence[Any]) -> int:

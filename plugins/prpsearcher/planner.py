@@ -423,8 +423,8 @@ class PRPPlanner(Planner):
             # the advice rests on what one view showed; three turns show the other three ways first
             answer = PlanAnswer(Action.TURN_LEFT, False, "scan")
         if self.cfg.pursue and answer.source in ("approach", "landmark") and 0 <= answer.candidate < len(candidates) \
-                and candidates[answer.candidate].offset is not None:
-            memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].offset), 0
+                and candidates[answer.candidate].aim is not None:
+            memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].aim), 0
             memory.sighted_misses = 0
         elif judged and answer.source == "pursuit":
             memory.sighted_misses += 1

@@ -184,8 +184,8 @@ class PlanningQuery(Query):
         if ok:
             return PlanAnswer(Action.STOP, True, "identified")
         seen = kit.sighting(self.target_image, self.view, self.target_text, self.category, self.candidates)
-        if seen >= 0 and self.candidates[seen].offset is not None and self.feasible:
-            offset = self.candidates[seen].offset
+        if seen >= 0 and self.candidates[seen].aim is not None and self.feasible:
+            offset = self.candidates[seen].aim
             turns = (Action.TURN_LEFT, Action.TURN_RIGHT)
             # the level camera loses what lies steeply below: descend first (max_depression)
             move = action_toward_offset(offset, list(self.feasible), self.step_x, self.step_z, self.max_depression, self.fov)
