@@ -272,3 +272,17 @@ def test_a_region_past_the_depth_clip_gets_the_point_on_its_ray_at_the_clip():
     assert abs(np.hypot(np.hypot(a, l), u) - 100.0) < 1e-6 and a > 0 and l < 0 and abs(u) < 1.0  # ahead, to the right
     assert abs(np.degrees(np.arctan2(-l, a)) - np.degrees(np.arctan2(290.0, 320.0))) < 0.1
     assert near.beyond is None and near.offset is not None and near.aim == near.offset
+
+
+def test_a_look_alike_is_flown_to_but_never_confirmed(llm):
+    target, _ = scene_with((200, 30, 30))
+    red, mask = scene_with((200, 30, 30))
+
+    def identify(llm, label, distance):
+        cand = Candidate((40, 30, 80, 70), label, 0.9, distance, mask, (distance, 0.0, -2.0))
+        return llm.identify(target, red, "a red pickup truck", "vehicle", [cand])[0]
+
+    assert identify(llm, "truck", 12.0) and not identify(llm, "car", 12.0)  # up close a car is not a pickup truck
+    assert identify(OfflineLLM(OfflineConfig(confirm_look_alikes=True)), "car", 12.0)
+    assert llm.sighting(target, red, "a red pickup truck", "vehicle",
+                        [Candidate((40, 30, 80, 70), "car", 0.9, 60.0, mask, (60.0, 0.0, -2.0))]) == 0  # still flown to

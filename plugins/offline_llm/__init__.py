@@ -38,6 +38,7 @@ class OfflineConfig:
     seed: int = 0  # seeds every random choice (with the task id and step the query carries)
     identify_threshold: float = 0.65  # confidence needed to call the target identified (calibrated on the development sample: 0.6 -> 4 false stops of 60, 0.65 -> 1)
     sight_threshold: float = 0.5  # score at which a candidate at any range is worth flying to (a false sighting costs steps, not the episode)
+    confirm_look_alikes: bool = False  # a look-alike's label (a car for "a pickup truck") may be confirmed; false: it is only flown to
     far_sighting: bool = True  # when nothing in range is sighted, fly along the ray toward a look-alike past the depth sensor's clip (no range)
     min_region_fraction: float = 0.0003  # a candidate smaller than this share of the view is trusted less
     confirm_slack: float = 3.0  # metres the confirmation range stretches when no move brings the UAV nearer (at most the 20 m success radius)

@@ -30,13 +30,16 @@ class Decisions:
         self._named: set[int] = set()  # candidates of the last scored view whose lettering read as the target's name
         self._illegible: set[int] = set()  # posters and billboards of the last scored view on which nothing could be read
 
-    def target_like(self, label: str, text: str, category: Optional[str]) -> bool:
+    def target_like(self, label: str, text: str, category: Optional[str], alike: bool = True) -> bool:
+        """The label is the target's class, a part that shows its name, a category containing it,
+        or (with `alike`) a class that looks like it from afar."""
         target = target_class(text, category)
         low = " ".join(label.lower().split())
         if low in CS.CATEGORY_CLASSES and low not in CS.CLASSES:
             return target in CS.CATEGORY_CLASSES[low]
         c = canonical(low)
-        return c is not None and (c == target or c in look_alikes(target) or c in CS.PARTS.get(target or "", ()))
+        return c is not None and (c == target or (alike and c in look_alikes(target))
+                                  or c in CS.PARTS.get(target or "", ()))
 
     def floors_agreement(self, text: str, candidate: Any) -> float:
         """1 unless the text gives the floors of a building and the candidate's whole height is in
@@ -194,6 +197,8 @@ class Decisions:
         # the UAV cannot get nearer (a facade with obstacles in front of it)
         reach = self.cfg.confirm_distance + (0.0 if closer else self.cfg.confirm_slack)
         for i, score in self.scored(target_image, view, text, category, candidates):
+            if not self.cfg.confirm_look_alikes and not self.target_like(candidates[i].label, text, category, False):
+                continue  # up close a model tells a car from a pickup truck: a look-alike is only flown to
             d = self.centre_range(candidates[i])
             # no range: the region lies beyond the depth sensor's reach, far too far to confirm
             trust = 0.0 if d is None else min(1.0, reach / max(d, 1e-6))
