@@ -60,13 +60,18 @@ def segment_blocked(points: np.ndarray, start: np.ndarray, end: np.ndarray, clea
     return bool(np.any(d2 < limit * limit)) if limit > 0 else False
 
 
+def level_frame(world: np.ndarray, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ahead, left, up) of world-frame offsets from the camera (..., 3), in the level body frame."""
+    h = pose.heading()
+    return world[..., 0] * h[0] + world[..., 1] * h[1], -world[..., 0] * h[1] + world[..., 1] * h[0], world[..., 2]
+
+
 def ray_offset(u: float, v: float, intr: Intrinsics, pose: Pose, rng: float) -> tuple[float, float, float]:
     """(ahead, left, up) metres, level body frame, of the point `rng` metres along the ray through
     pixel (u, v): where a region past the depth sensor's clip lies, at the least."""
     ray = np.array([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, 1.0])
-    w = (ray / np.linalg.norm(ray) * rng) @ pose.rotation().T
-    h = pose.heading()
-    return float(w[0] * h[0] + w[1] * h[1]), float(-w[0] * h[1] + w[1] * h[0]), float(w[2])
+    a, l, up = level_frame((ray / np.linalg.norm(ray) * rng) @ pose.rotation().T, pose)
+    return float(a), float(l), float(up)
 
 
 def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.ndarray, max_depth: float = 100.0,
@@ -99,12 +104,10 @@ def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.nd
     y = (v[ok] + 0.5 - intr.cy) / intr.fy
     cam = np.stack([x, y, np.ones_like(x)], axis=1) * d[ok][:, None]
     world = cam @ pose.rotation().T
-    h = pose.heading()
-    ahead = world[:, 0] * h[0] + world[:, 1] * h[1]
-    left = -world[:, 0] * h[1] + world[:, 1] * h[0]
+    ahead, left, up = level_frame(world, pose)
     rng = float(np.median(d[ok] * np.sqrt(1.0 + x * x + y * y)))
     cut = rows[0] == 0 or rows[-1] == mask.shape[0] - 1
-    pts = np.stack([ahead, left, world[:, 2]])  # one quantile call for the three rows (row by row, the same values)
+    pts = np.stack([ahead, left, up])  # one quantile call for the three rows (row by row, the same values)
     (a_lo, l_lo, lo), (a_hi, l_hi, hi) = np.percentile(pts, [2, 98], axis=1)
     med = np.median(pts, axis=1)
     return (rng, (float(med[0]), float(med[1]), float(med[2])),

@@ -226,16 +226,13 @@ class Decisions:
             d = self.centre_range(candidates[i])
             return d is not None and d <= self.cfg.confirm_distance
 
-        # a region beyond the depth sensor has no offset to fly along: were it ranked, it would
-        # hide a nearer one that can be approached
-        scored = [(score, i, candidates[i].offset is not None)
+        # a region with a range comes first: one past the depth clip, ranked with them, would hide
+        # a nearer one that can be approached
+        scored = [(candidates[i].offset is not None, score, i)
                   for i, score in self.scored(target_image, view, text, category, candidates)
                   if score >= self.cfg.sight_threshold and not judged(i)
                   and (candidates[i].offset is not None or (self.cfg.far_sighting and candidates[i].beyond is not None))]
-        ranged = [(score, i) for score, i, has in scored if has]
-        if ranged:
-            return max(ranged)[1]
-        return max(scored)[1] if scored else -1
+        return max(scored)[2] if scored else -1
 
     def landmark(self, view: np.ndarray, text: str, candidates: Sequence[Any]) -> int:
         """Index of a candidate beyond `confirm_distance` whose lettering reads as a neighbour the
