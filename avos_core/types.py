@@ -59,12 +59,18 @@ class Pose:
         return np.array([math.cos(r), math.sin(r), 0.0])
 
     def rotation(self) -> np.ndarray:
-        """World-from-camera rotation; columns are the camera's x (right), y (down), z (forward)."""
-        yw, pt = math.radians(self.yaw), math.radians(self.pitch)
-        fwd = np.array([math.cos(pt) * math.cos(yw), math.cos(pt) * math.sin(yw), math.sin(pt)])
-        right = np.array([math.sin(yw), -math.cos(yw), 0.0])
-        down = np.cross(fwd, right)
-        return np.stack([right, down, fwd], axis=1)
+        """World-from-camera rotation; columns are the camera's x (right), y (down), z (forward). Read-only."""
+        # kept on the instance: a step asks a pose for it dozens of times, and building it costs
+        # more than most of the products it serves (the pose is frozen, so it never goes stale)
+        R = self.__dict__.get("_rotation")
+        if R is None:
+            yw, pt = math.radians(self.yaw), math.radians(self.pitch)
+            fwd = np.array([math.cos(pt) * math.cos(yw), math.cos(pt) * math.sin(yw), math.sin(pt)])
+            right = np.array([math.sin(yw), -math.cos(yw), 0.0])
+            R = np.stack([right, np.cross(fwd, right), fwd], axis=1)
+            R.flags.writeable = False
+            object.__setattr__(self, "_rotation", R)
+        return R
 
     def moved(self, **changes: float) -> "Pose":
         return replace(self, **changes)
@@ -279,6 +285,8 @@ class Detections:
     def pixel_detection(self) -> np.ndarray:
         """H x W int64: the detection each pixel shows, -1 where none does. Where masks overlap,
         the higher score wins, and on equal scores the later detection."""
+        if self.index is not None:  # it is that image already (a copy: callers may write to theirs)
+            return self.index.astype(np.int64)
         return self._per_pixel(np.arange(len(self), dtype=np.int64))
 
     def label_image(self, classes: list[str]) -> np.ndarray:

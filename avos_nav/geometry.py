@@ -105,10 +105,27 @@ def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.nd
     cam = np.stack([x, y, np.ones_like(x)], axis=1) * d[ok][:, None]
     world = cam @ pose.rotation().T
     ahead, left, up = level_frame(world, pose)
-    rng = float(np.median(d[ok] * np.sqrt(1.0 + x * x + y * y)))
     cut = rows[0] == 0 or rows[-1] == mask.shape[0] - 1
-    pts = np.stack([ahead, left, up])  # one quantile call for the three rows (row by row, the same values)
-    (a_lo, l_lo, lo), (a_hi, l_hi, hi) = np.percentile(pts, [2, 98], axis=1)
-    med = np.median(pts, axis=1)
-    return (rng, (float(med[0]), float(med[1]), float(med[2])),
+    (a_lo, l_lo, lo, _), (a_hi, l_hi, hi, _), med = quantiles(
+        np.stack([ahead, left, up, d[ok] * np.sqrt(1.0 + x * x + y * y)]), (2, 98))
+    return (float(med[3]), (float(med[0]), float(med[1]), float(med[2])),
             None if cut else float(hi - lo), float(max(a_hi - a_lo, l_hi - l_lo)))
+
+
+def quantiles(rows: np.ndarray, percents: tuple[float, ...]) -> tuple[np.ndarray, ...]:
+    """``*np.percentile(rows, percents, axis=1), np.median(rows, axis=1)`` of finite float64 rows, bit
+    for bit but for the sign of a zero (numpy's linear method and median formulas, step by step),
+    from one np.partition: numpy's two calls cost several times the work on a region's points."""
+    n = rows.shape[1]
+    v = (n - 1) * (np.asarray(percents, np.float64) / 100)
+    top = v >= n - 1  # numpy reads the last value twice there, weighted by v - (-1)
+    prev = np.where(top, n - 1, np.floor(v)).astype(np.intp)
+    nxt = np.where(top, n - 1, prev + 1)
+    mid = [n // 2 - 1, n // 2] if n % 2 == 0 else [n // 2]
+    part = np.partition(rows, np.unique(np.concatenate([prev, nxt, mid])), axis=1)
+    a, b, g = part[:, prev].T, part[:, nxt].T, np.where(top, v + 1, v - prev)[:, None]
+    diff = b - a
+    lerp = np.where(g >= 0.5, b - diff * (1 - g), a + diff * g)
+    # np.median is a mean, a sum that starts from +0.0 (so a median of -0.0 is +0.0)
+    med = (0.0 + part[:, mid[0]] + part[:, mid[1]]) / 2 if len(mid) == 2 else (0.0 + part[:, mid[0]]) / 1
+    return (*lerp, med)

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from avos_nav.geometry import region_geometry
+from avos_nav.geometry import quantiles, region_geometry
 from avos_nav.motion import action_toward_offset, in_view
 from avos_core.types import Action, Intrinsics, Pose
 
@@ -53,3 +53,17 @@ def test_an_approach_keeps_what_it_sees_in_view():
     assert action_toward_offset((-30.0, 1.0, 0.0), moves, 10.0, 5.0, fov=fov) is Action.TURN_LEFT
     assert in_view(Pose(0.0, 0.0, 0.0), np.array([20.0, 0.0, -5.0]), fov)
     assert not in_view(Pose(0.0, 0.0, 0.0), np.array([5.0, 0.0, -9.0]), fov)
+
+
+@pytest.mark.parametrize("kind", ["spread", "ties"])
+def test_quantiles_equal_numpy_bit_for_bit(kind):
+    """region_geometry's one-partition quantiles are numpy's percentile and median, to the last bit
+    (every length from 1, so both median formulas and the top-index case are met)."""
+    rng = np.random.default_rng(3)
+    for n in [*range(1, 70), 997, 2000, 5003]:
+        rows = rng.normal(size=(4, n)) * 40 if kind == "spread" else rng.integers(1, 6, (4, n)).astype(float)
+        for percents in ((2, 98), (0, 100), (50,), (13.7, 61.0, 99.9)):
+            *got, med = quantiles(rows, percents)
+            want = np.percentile(rows, percents, axis=1)
+            assert all(g.tobytes() == w.tobytes() for g, w in zip(got, want)), (n, percents)
+            assert med.tobytes() == np.median(rows, axis=1).tobytes(), n

@@ -61,6 +61,16 @@ class PlannerConfig:
             raise InvalidConfig("theta", self.theta, ">= 0")
 
 
+def row_keys(rows: np.ndarray) -> np.ndarray:
+    """One int64 per row of non-negative integers (voxel indices), ordered as the rows are
+    lexicographically: np.unique of the keys is np.unique(rows, axis=0) at a fraction of its cost."""
+    span = rows.max(axis=0).astype(np.int64) + 1
+    key = rows[:, 0].astype(np.int64)
+    for j in range(1, rows.shape[1]):
+        key = key * span[j] + rows[:, j]
+    return key
+
+
 def dbscan_lattice(coords: np.ndarray, weight: np.ndarray, eps: float, min_samples: float) -> Optional[np.ndarray]:
     """The labels of sklearn's ``DBSCAN(eps, min_samples).fit(coords, sample_weight=weight)`` for
     distinct points on the integer lattice (voxel indices), or None when they are not.
@@ -298,7 +308,7 @@ class PRPPlanner(Planner):
         # many cells at the maximum (a whole building): cluster coarser voxels, weighted by
         # how many fine cells they hold, so DBSCAN stays fast; eps stays "one (coarse) cell"
         f = 1
-        while len(idx) > self.cfg.max_cluster_cells and len(np.unique(idx // f, axis=0)) > self.cfg.max_cluster_cells:
+        while len(idx) > self.cfg.max_cluster_cells and len(np.unique(row_keys(idx // f))) > self.cfg.max_cluster_cells:
             f *= 2
         if f == 1:  # distinct cells: np.unique's lexicographic row order is the flat-id order
             order = np.argsort(cells, kind="stable")
@@ -307,7 +317,10 @@ class PRPPlanner(Planner):
             inverse[order] = np.arange(len(cells))
             weight = np.ones(len(cells), np.int64)
         else:
-            coarse, inverse, weight = np.unique(idx // f, axis=0, return_inverse=True, return_counts=True)
+            coarse = idx // f
+            _, first, inverse, weight = np.unique(row_keys(coarse), return_index=True, return_inverse=True,
+                                                  return_counts=True)
+            coarse = coarse[first]
         inverse = inverse.reshape(-1)
         if int(weight.sum()) >= self.cfg.dbscan_min_samples:
             labels = dbscan_lattice(coarse, weight, self.cfg.dbscan_eps, self.cfg.dbscan_min_samples)
