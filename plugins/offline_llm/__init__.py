@@ -44,7 +44,7 @@ class OfflineConfig:
     confirm_slack: float = 3.0  # metres the confirmation range stretches when no move brings the UAV nearer (at most the 20 m success radius)
     confirm_distance: float = 17.0  # metres to the object's centre (`Decisions.centre_range`); farther ones are never confirmed (3 m inside the 20 m success radius: the range is estimated)
     target_crop: float = 0.6  # central share of the target image taken as the target's appearance
-    local_weight: float = 0.1  # weight of the ORB match rate vs colour (measured: adds nothing on citysim)
+    local_weight: float = 0.1  # weight of the ORB match rate vs colour; 0 skips ORB (faster; measured in docs/prpsearcher.md: a few more false stops)
     text_colour_weight: float = 0.3  # weight of "has the colours the text names" when the text names colours
     text_colour_share: float = 0.12  # share of a region in a named colour that counts as full agreement
     storey_height: float = 3.5  # metres per floor, to check "a building with N floors" against a region's height
