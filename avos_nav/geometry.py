@@ -115,7 +115,7 @@ def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.nd
 def quantiles(rows: np.ndarray, percents: tuple[float, ...]) -> tuple[np.ndarray, ...]:
     """``*np.percentile(rows, percents, axis=1), np.median(rows, axis=1)`` of finite float64 rows, bit
     for bit but for the sign of a zero (numpy's linear method and median formulas, step by step),
-    from one np.partition: numpy's two calls cost several times the work on a region's points."""
+    from one np.partition: numpy's three calls cost about twice as much on a region's points."""
     n = rows.shape[1]
     v = (n - 1) * (np.asarray(percents, np.float64) / 100)
     top = v >= n - 1  # numpy reads the last value twice there, weighted by v - (-1)

@@ -23,6 +23,9 @@ def test_the_index_form_answers_as_the_dense_form():
         assert np.array_equal(dense.mask(i), compact.mask(i))
     assert np.array_equal(dense.areas(), compact.areas()) and compact.areas().dtype == np.int64
     assert np.array_equal(dense.pixel_detection(), compact.pixel_detection())
+    own = compact.pixel_detection()
+    own[0, 0] = 3
+    assert own.dtype == np.int64 and compact.index[0, 0] == 6  # the caller's copy, not the index image
     for classes in (["car", "tree", "shop"], ["shop", "car"], []):
         assert np.array_equal(dense.label_image(classes), compact.label_image(classes))
     assert set(np.unique(compact.label_image(["shop", "car"]))) <= {-1, 0, 1}

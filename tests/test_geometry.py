@@ -55,6 +55,16 @@ def test_an_approach_keeps_what_it_sees_in_view():
     assert not in_view(Pose(0.0, 0.0, 0.0), np.array([5.0, 0.0, -9.0]), fov)
 
 
+def test_a_pose_keeps_one_read_only_rotation():
+    pose = Pose(1.0, 2.0, 3.0, yaw=30.0, pitch=-20.0)
+    R = pose.rotation()
+    assert R is pose.rotation() and not R.flags.writeable  # shared by every caller: none may write to it
+    assert np.allclose(R.T @ R, np.eye(3)) and np.allclose(R[:, 2], [np.cos(np.radians(-20)) * np.cos(np.radians(30)),
+                                                                      np.cos(np.radians(-20)) * np.sin(np.radians(30)),
+                                                                      np.sin(np.radians(-20))])
+    assert pose == Pose(1.0, 2.0, 3.0, yaw=30.0, pitch=-20.0) and "_rotation" not in repr(pose)
+
+
 @pytest.mark.parametrize("kind", ["spread", "ties"])
 def test_quantiles_equal_numpy_bit_for_bit(kind):
     """region_geometry's one-partition quantiles are numpy's percentile and median, to the last bit
