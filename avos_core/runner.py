@@ -93,11 +93,12 @@ def run_episode(task: Task, sim: Simulator, agent: Agent, rc: RunnerConfig,
     judge = _Judge(np.asarray(task.target_position, float), rc.success_radius)
     steps, path, stopped, ruled, visible = 0, 0.0, False, False, False
     trace: list[dict[str, Any]] = []
-    memory, error = None, None
+    memory, error, reset_s = None, None, 0.0
     try:
         obs = sim.reset(task)
         judge.see(0, obs, sim)
         memory = agent.reset(task.view())
+        reset_s = time.perf_counter() - t0
         if dump_root is not None:
             memory.dump_dir = dump_root / f"episode_{task.id}"
             memory.dump_dir.mkdir(parents=True, exist_ok=True)
@@ -156,7 +157,7 @@ def run_episode(task: Task, sim: Simulator, agent: Agent, rc: RunnerConfig,
         outcome=outcome(error is not None, bool(success), stopped, judge.first_seen_near is not None,
                         judge.first_within is not None),
         nearest_distance=judge.nearest, first_within_step=judge.first_within, first_seen_step=judge.first_seen,
-        first_seen_near_step=judge.first_seen_near,
+        first_seen_near_step=judge.first_seen_near, reset_time_s=reset_s,
     )
 
 

@@ -371,6 +371,9 @@ class EpisodeResult:
     first_within_step: Optional[int] = None
     first_seen_step: Optional[int] = None
     first_seen_near_step: Optional[int] = None
+    # of wall_time_s, the simulator's and the agent's reset: a city loaded when the scene changes, and
+    # what a benchmark of the flying must not scale with the number of episodes
+    reset_time_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -1,22 +1,33 @@
-"""Wall time of the main table (`+experiment=main_table`) on N tasks, extrapolated to the 605 set.
+"""Wall time of the main table (`+experiment=main_table`) and of `make run`, with both citysim renderers,
+extrapolated to the 605 set: the speed issue's table.
 
-    python bench/bench_main_table.py [--limit 40] [--workers 2] [--agents re,fbe,...] [ARGS...]
+    python bench/bench_main_table.py [--tasks 20] [--workers 2] [--renderers raster,raycast] [--frames 30]
+                                     [--agents re,fbe,...] [ARGS...]
     python bench/bench_main_table.py --agent-only [--dataset citysim_mini] [--frames 20]
 
-Runs each method of the experiment as one `avos agent=X` run with `runner.workers` (the
-sweep runs them one after the other the same way), times each, then prints the wall time per
-method, the sum, the extrapolation to 605 tasks (linear in the number of tasks: episodes are
-independent) and SR / SPL / MSS / NE per method. Extra ARGS go to avos (e.g. `dataset.seed=3`). The task subset is the dataset's first N after its own ordering, so
-difficulties are mixed like the full set only if the dataset interleaves them; the script
-prints the difficulty mix it ran. The offline reasoner keeps its OCR readings on disk
-(`llm.ocr_cache`), so a run after another on the same tasks reads less and is faster (its
-results are the same); pass `llm.ocr_cache=false` to time every reading.
+For each renderer, runs each method of the experiment as one `avos agent=X` run with
+`runner.workers` on the same stratified sample of `--tasks` tasks of the default benchmark
+(`dataset.sample=N dataset.seed=0`: the 605 set's mix of difficulties), one method after the other as
+the sweep runs them, and prints per method the wall time and SR / SPL / MSS / NE. Each renderer
+starts with an empty OCR store (a fresh machine's), shared by its methods as in a real sweep;
+cities and benchmarks come from the usual cache. Then the table of figures against targets:
+
+- frame time on the largest scene, raster against raycast (`bench_render.py --frames N`, one core each);
+- main-table step time: the median over all the methods' episodes of (wall time less reset) / steps
+  (two episodes share the two cores, as in a real sweep); the slowest method's median next to it;
+- `make run` (PRPSearcher on the 605, `--workers`) and the 9-method main table, extrapolated:
+  each run's fixed part (start-up and city loads: its wall time less its episodes' summed flying
+  time / workers; a worker loads a scene's city once, whatever the number of tasks) once, the
+  flying linearly in the number of tasks (episodes are independent).
+
+Extra ARGS go to avos (e.g. `llm.ocr_cache=false` to time every reading).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -77,45 +88,130 @@ def agent_only(agents: list[str], dataset: str, frames: int) -> None:
         print(f"{agent_name:30s} {np.median(times):10.1f} {np.percentile(times, 90):8.1f}")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--agent-only", action="store_true", help="time only the agents' per-step compute on pre-rendered frames")
-    ap.add_argument("--dataset", default="citysim_mini", help="dataset for --agent-only (default citysim_mini)")
-    ap.add_argument("--frames", type=int, default=20, help="frames for --agent-only (default 20)")
-    ap.add_argument("--limit", type=int, default=40, help="tasks per method (default 40)")
-    ap.add_argument("--workers", type=int, default=2, help="runner.workers (default 2)")
-    ap.add_argument("--agents", default="", help="comma-separated agents (default: the experiment's list)")
-    ap.add_argument("--out", default="", help="output dir (default: a temporary dir)")
-    args, extra = ap.parse_known_args()
-    agents = [a for a in args.agents.split(",") if a] or experiment_agents()
-    if args.agent_only:
-        agent_only(agents, args.dataset, args.frames)
-        return
-    out = Path(args.out or tempfile.mkdtemp(prefix="avos_bench_main_"))
-    env = dict(os.environ, LITELLM_LOCAL_MODEL_COST_MAP="True")
-    print(f"main table bench: {args.limit} tasks per method, runner.workers={args.workers}, output {out}")
+TARGETS = {"frame": 4.0, "step": 60.0, "make_run": 15.0, "main_table": 90.0}  # x faster, ms, min, min
+
+
+def frame_ratio(frames: int) -> tuple[float, float]:
+    """(raycast, raster) median frame wall time in ms on the largest scene, from bench_render.py."""
+    proc = subprocess.run([sys.executable, str(ROOT / "bench" / "bench_render.py"), "--frames", str(frames), "--equivalence", "0"],
+                          cwd=ROOT, capture_output=True, text=True)
+    m = re.search(r"^\| frame, wall \(median\) \| ([\d.]+) ms \| ([\d.]+) ms \|", proc.stdout, re.M)
+    if proc.returncode != 0 or m is None:
+        raise SystemExit(f"bench_render.py failed: {(proc.stderr or proc.stdout).strip().splitlines()[-1:]}")
+    return float(m.group(1)), float(m.group(2))
+
+
+def default_renderer() -> str:
+    from avos_plugins.citysim.sim import CitySimConfig
+
+    return CitySimConfig().renderer
+
+
+def fresh_cache(root: Path) -> dict:
+    """An AVOS_CACHE whose OCR store is empty and whose cities and benchmarks are the usual ones."""
+    from avos_core.cachedir import cache_root
+
+    real = cache_root()
+    root.mkdir(parents=True, exist_ok=True)
+    for entry in (real.iterdir() if real.is_dir() else ()):
+        if entry.name != "ocr" and not (root / entry.name).exists():
+            (root / entry.name).symlink_to(entry)
+    return dict(os.environ, LITELLM_LOCAL_MODEL_COST_MAP="True", AVOS_CACHE=str(root))
+
+
+def run_methods(agents: list[str], renderer: str, args, extra: list[str], out: Path) -> dict:
+    """Each method's run on the sample with `renderer`: {agent: (wall s, results, metrics)}."""
+    env = fresh_cache(out / "cache")
+    runs = {}
+    print(f"\n{renderer}: {args.tasks} tasks per method, runner.workers={args.workers}, output {out}")
     print(f"{'method':30s} {'wall s':>8s} {'s/episode':>10s} {'SR':>6s} {'SPL':>6s} {'MSS':>6s} {'NE':>7s}")
-    total, mix = 0.0, None
     for agent in agents:
         run_dir = out / agent
-        cmd = [str(ROOT / ".venv" / "bin" / "avos"), f"agent={agent}", f"dataset.limit={args.limit}",
-               f"runner.workers={args.workers}", "runner.progress=false", f"hydra.run.dir={run_dir}", *extra]
+        cmd = [str(ROOT / ".venv" / "bin" / "avos"), f"agent={agent}", f"dataset.sample={args.tasks}", "dataset.seed=0",
+               f"simulator.renderer={renderer}", f"runner.workers={args.workers}", "runner.progress=false",
+               f"hydra.run.dir={run_dir}", *extra]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         if proc.returncode != 0:
             print(f"{agent:30s} failed: {proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else proc.returncode}")
             continue
-        total += wall
         m = json.loads((run_dir / "metrics.json").read_text())
+        recs = [json.loads(line) for line in (run_dir / "results.jsonl").read_text().splitlines() if line.strip()]
+        runs[agent] = (wall, recs, m)
         t = m["groups"]["total"]
-        mix = mix or {g: m["groups"][g]["n"] for g in ("easy", "medium", "hard")}
         print(f"{agent:30s} {wall:8.1f} {wall / max(1, m['n_episodes']):10.2f} {t['SR']:6.1f} {t['SPL']:6.1f} "
-              f"{t['MSS']:6.1f} {t['NE']:7.1f}")
-    print(f"difficulty mix of the subset: {mix}")
-    print(f"total wall time: {total:.1f} s for {len(agents)} methods x {args.limit} tasks")
-    print(f"extrapolated to {FULL} tasks per method: {total * FULL / args.limit / 60:.1f} min "
-          f"(linear in tasks; start-up counted {FULL / args.limit:.0f}x, so this over-estimates); target 30 min")
+              f"{t['MSS']:6.1f} {t['NE']:7.1f}", flush=True)
+    return runs
+
+
+def flying(r: dict) -> float:
+    """An episode's seconds less its reset (a city is loaded once per worker and scene, however many tasks)."""
+    return r["wall_time_s"] - r.get("reset_time_s", 0.0)
+
+
+def extrapolated_min(wall: float, recs: list[dict], workers: int, tasks: int) -> float:
+    """Minutes for the 605: the run's start-up and city loads once, its flying scaled linearly."""
+    fly = sum(flying(r) for r in recs) / max(1, workers)
+    fixed = max(0.0, wall - fly)
+    return (fixed + fly * FULL / max(1, tasks)) / 60.0
+
+
+def figures(runs: dict, args) -> dict:
+    import numpy as np
+
+    per = {a: np.median([flying(r) / max(1, r["steps"]) for r in recs]) * 1000 for a, (_, recs, _) in runs.items()}
+    steps = [flying(r) / max(1, r["steps"]) * 1000 for _, recs, _ in runs.values() for r in recs]
+    slow = max(per, key=per.get) if per else ""
+    out = {"step": float(np.median(steps)) if steps else float("nan"), "slowest": (slow, per.get(slow, float("nan"))),
+           "main_table": sum(extrapolated_min(w, recs, args.workers, args.tasks) for w, recs, _ in runs.values())}
+    if "prpsearcher" in runs:
+        w, recs, _ = runs["prpsearcher"]
+        out["make_run"] = extrapolated_min(w, recs, args.workers, args.tasks)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--agent-only", action="store_true", help="time only the agents' per-step compute on pre-rendered frames")
+    ap.add_argument("--dataset", default="citysim_mini", help="dataset for --agent-only (default citysim_mini)")
+    ap.add_argument("--frames", type=int, default=0, help="frames: --agent-only's walk (default 20), bench_render's poses (default 30)")
+    ap.add_argument("--tasks", type=int, default=20, help="stratified sample of the 605 per method (default 20)")
+    ap.add_argument("--workers", type=int, default=2, help="runner.workers (default 2)")
+    ap.add_argument("--renderers", default="raster,raycast", help="citysim renderers, comma-separated (default both)")
+    ap.add_argument("--agents", default="", help="comma-separated agents (default: the experiment's list)")
+    ap.add_argument("--out", default="", help="output dir (default: a temporary dir)")
+    args, extra = ap.parse_known_args()
+    agents = [a for a in args.agents.split(",") if a] or experiment_agents()
+    if args.agent_only:
+        agent_only(agents, args.dataset, args.frames or 20)
+        return
+    renderers = [r for r in args.renderers.split(",") if r]
+    bad = [r for r in renderers if r not in ("raster", "raycast")]
+    if bad:
+        raise SystemExit(f"--renderers: unknown {', '.join(bad)}; valid: raster, raycast")
+    out = Path(args.out or tempfile.mkdtemp(prefix="avos_bench_main_"))
+    ray_ms, raster_ms = frame_ratio(args.frames or 30)
+    got = {r: figures(run_methods(agents, r, args, extra, out / r), args) for r in renderers}
+    col = lambda key, fmt: " | ".join(fmt(got[r][key]) if key in got[r] else "-" for r in renderers)  # noqa: E731
+    print(f"\nthe speed issue's figures ({len(agents)} methods x {args.tasks} tasks per renderer, extrapolated to "
+          f"{FULL}; frames: bench_render.py, one core each; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
+          f"met: judged on citysim's default renderer, {default_renderer()})")
+    print("| figure | " + " | ".join(renderers) + " | target | met |")
+    print("|---|" + "---|" * len(renderers) + "---|---|")
+    ratio = ray_ms / raster_ms
+    frame = {"raycast": f"{ray_ms:.1f} ms", "raster": f"{raster_ms:.1f} ms ({ratio:.1f}x faster)"}
+    print(f"| frame time, largest scene | " + " | ".join(frame[r] for r in renderers)
+          + f" | raster >= {TARGETS['frame']:g}x faster | {'yes' if ratio >= TARGETS['frame'] else 'no'} |")
+    judged = got.get(default_renderer()) or got[renderers[0]]  # what a user runs: citysim's default renderer
+    met = lambda k: "yes" if judged.get(k, float("inf")) <= TARGETS[k] else "no"  # noqa: E731
+    print(f"| main-table step time, all methods (median ms; slowest method) | "
+          + " | ".join(f"{got[r]['step']:.0f} ({got[r]['slowest'][0]} {got[r]['slowest'][1]:.0f})" for r in renderers)
+          + f" | <= {TARGETS['step']:g} | {met('step')} |")
+    print(f"| `make run` wall time (605 episodes, {args.workers} workers; min) | " + col("make_run", lambda v: f"{v:.1f}")
+          + f" | <= {TARGETS['make_run']:g} | {met('make_run')} |")
+    print(f"| the {len(agents)}-method main table on the 605 (min) | " + col("main_table", lambda v: f"{v:.0f}")
+          + f" | <= {TARGETS['main_table']:g} | {met('main_table')} |")
 
 
 if __name__ == "__main__":

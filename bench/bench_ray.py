@@ -26,7 +26,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 AVOS = str(Path(sys.executable).parent / "avos")
-TIMING = ("wall_time_s",)
+TIMING = ("wall_time_s", "reset_time_s")
 
 
 def lines(run_dir: Path) -> list[str]:

@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 NEEDS_MORE = {"human"}  # needs a person at a browser
-WALL_TIME = ("wall_time_s",)  # the only record fields that measure the machine, not the episode
+WALL_TIME = ("wall_time_s", "reset_time_s")  # the only record fields that measure the machine, not the episode
 
 
 def agent_names() -> list[str]:

@@ -34,7 +34,7 @@ CITY = ["dataset=citysim_mini", "++dataset.limit=8", "++runner.progress=false", 
         "++simulator.width=160", "++simulator.height=120"]
 AGENTS = ["prpsearcher"]  # the paper's method (LLM, segmenter, maps); all 12 agent configs: bench/bench_ray.py --same
 RAY = ["++runner.backend=ray", "++runner.workers=2"]
-TIMING = ("wall_time_s",)
+TIMING = ("wall_time_s", "reset_time_s")
 
 
 @pytest.fixture(scope="module", autouse=True)

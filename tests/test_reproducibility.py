@@ -14,7 +14,7 @@ from avos_core.cli import group_options
 SUPPORT = Path(__file__).resolve().parent / "support"
 # agent=human waits for a person at each step: tests/test_web.py flies it through its page
 AGENTS = [a for a in group_options("agent") if a != "human"]
-TIMING = ("wall_time_s",)
+TIMING = ("wall_time_s", "reset_time_s")
 
 
 def _start(out: Path, agents: list[str], *overrides: str) -> subprocess.Popen:
