@@ -204,7 +204,7 @@ def main() -> None:
     print(f"| frame time, largest scene | " + " | ".join(frame[r] for r in renderers)
           + f" | raster >= {TARGETS['frame']:g}x faster | {'yes' if ratio >= TARGETS['frame'] else 'no'} |")
     judged = got.get(default_renderer()) or got[renderers[0]]  # what a user runs: citysim's default renderer
-    met = lambda k: "yes" if judged.get(k, float("inf")) <= TARGETS[k] else "no"  # noqa: E731
+    met = lambda k: "-" if k not in judged else "yes" if judged[k] <= TARGETS[k] else "no"  # noqa: E731
     print(f"| main-table step time, all methods (median ms; slowest method) | "
           + " | ".join(f"{got[r]['step']:.0f} ({got[r]['slowest'][0]} {got[r]['slowest'][1]:.0f})" for r in renderers)
           + f" | <= {TARGETS['step']:g} | {met('step')} |")

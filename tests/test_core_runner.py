@@ -195,6 +195,7 @@ def test_mid_episode_errors_count_as_failures_and_keep_what_was_done(boxes_tasks
     for r in bad:  # what it did before the error is kept
         assert "boom at step 3" in r["error"] and r["outcome"] == "error" and not r["success"]
         assert r["steps"] == 3 and len(r["trace"]) == 2 and r["wall_time_s"] > 0
+        assert 0 < r["reset_time_s"] < r["wall_time_s"]  # the reset is part of the episode's time, not all of it
         assert r["final_distance"] is not None and r["nearest_distance"] is not None
     m = json.loads((out / "metrics.json").read_text())
     total = m["groups"]["total"]
