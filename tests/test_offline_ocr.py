@@ -75,6 +75,30 @@ def test_a_named_target_is_identified_only_where_its_name_reads():
     assert conf2 == pytest.approx(plain * llm.cfg.name_mismatch)  # the colour score, cut by the wrong lettering
 
 
+def _at(cand: Candidate, distance: float, label: str, width: float = 8.0) -> Candidate:
+    return Candidate(cand.box, label, cand.score, distance, cand.mask, (distance, 0.0, 0.0), None, width)
+
+
+def test_a_flat_face_showing_the_targets_name_is_confirmed_a_little_farther():
+    llm = OfflineLLM(OfflineConfig())
+    text = "A blue signboard with the words JADE MART"
+    view, cand = _view_with(sign("JADE MART"))
+    target = sign("JADE MART")
+    farther = llm.cfg.confirm_distance + 0.5 * llm.cfg.named_slack  # beyond the plain range, inside the stretch
+    assert llm.identify(target, view, text, "sign", [_at(cand, farther, "signboard")])[0]
+    assert not OfflineLLM(OfflineConfig(named_slack=0.0)).identify(target, view, text, "sign",
+                                                                  [_at(cand, farther, "signboard")])[0]
+    beyond = llm.cfg.confirm_distance + llm.cfg.named_slack + 0.5
+    assert not llm.identify(target, view, text, "sign", [_at(cand, beyond, "signboard")])[0]
+    # a building's range is guessed from its face (its centre lies behind it): its name earns no stretch
+    named = "The Jade Mart, a blue building with 2 floors"
+    assert llm.identify(target, view, named, "building", [_at(cand, llm.cfg.confirm_distance - 2, "building", 2.0)])[0]
+    assert not llm.identify(target, view, named, "building", [_at(cand, farther - 1, "building", 2.0)])[0]
+    # unread lettering (another name) earns nothing either
+    wrong, cand2 = _view_with(sign("CITY BANK"))
+    assert not llm.identify(target, wrong, text, "sign", [_at(cand2, farther, "signboard")])[0]
+
+
 def test_small_print_on_which_nothing_is_legible_neither_shows_nor_denies_the_name():
     text = "A billboard advertising JADE MART"
     blank = np.full((70, 360, 3), (40, 40, 160), np.uint8)  # its lettering too small to read from here

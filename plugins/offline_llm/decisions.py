@@ -200,10 +200,15 @@ class Decisions:
             if not self.cfg.confirm_look_alikes and not self.target_like(candidates[i].label, text, category, False):
                 continue  # up close a model tells a car from a pickup truck: a look-alike is only flown to
             d = self.centre_range(candidates[i])
+            r = reach
+            if i in self._named and canonical(candidates[i].label) in CS.FLAT:
+                # the target's name read on a flat face: the range is measured on the face itself
+                # (within a metre, where a building's centre is guessed), so it is trusted farther
+                r = max(r, self.cfg.confirm_distance + self.cfg.named_slack)
             # no range: the region lies beyond the depth sensor's reach, far too far to confirm
-            trust = 0.0 if d is None else min(1.0, reach / max(d, 1e-6))
+            trust = 0.0 if d is None else min(1.0, r / max(d, 1e-6))
             if score * trust > best:
-                best, best_i, best_ok = score * trust, i, d is not None and d <= reach
+                best, best_i, best_ok = score * trust, i, d is not None and d <= r
         need = self.cfg.identify_threshold
         if self.cfg.ocr and own_name(text) and best_i not in self._named \
                 and not (self.cfg.illegible_ok and best_i in self._illegible):
