@@ -115,6 +115,7 @@ class Candidate:
     height: Optional[float] = None  # metres from the region's lowest to highest point; None when the view cuts it off
     width: Optional[float] = None  # horizontal extent of the region's points, metres
     beyond: Optional[tuple[float, float, float]] = None  # no range (past the depth clip): (ahead, left, up) of the point at the clip on the region's middle ray
+    top: Optional[float] = None  # metres above the ground (z = 0) of the region's highest points in view: its height when the view cuts off only its base, a lower bound when it cuts off its top
 
     @property
     def aim(self) -> Optional[tuple[float, float, float]]:

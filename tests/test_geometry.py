@@ -14,7 +14,7 @@ def test_region_geometry_measures_range_offset_and_height():
     mask[200:280, 480:560] = True  # right of the centre, around the horizon
     depth[mask] = 20.0
     pose = Pose(5.0, 7.0, 30.0, yaw=90.0)  # facing +y: the region is ahead and to the right
-    rng, (ahead, left, up), height, width = region_geometry(depth, intr, pose, mask)
+    rng, (ahead, left, up), height, width, top = region_geometry(depth, intr, pose, mask)
     assert width == pytest.approx(80 / 320 * 20.0, abs=0.5)
     u = (520 - 320) / 320  # the region's centre column, in focal lengths
     assert ahead == pytest.approx(20.0, abs=0.2)
@@ -22,11 +22,13 @@ def test_region_geometry_measures_range_offset_and_height():
     assert up == pytest.approx(0.0, abs=0.3)
     assert rng == pytest.approx(20.0 * np.sqrt(1 + u * u), abs=0.3)
     assert height == pytest.approx(80 / 320 * 20.0, abs=0.5)
+    assert top == pytest.approx(30.0 + 40 / 320 * 20.0, abs=0.5)  # above the ground: the camera's 30 m and half the region
     cut = mask.copy()
     cut[:10] = True
     depth[cut] = 20.0
     assert region_geometry(depth, intr, pose, cut)[2] is None  # cut off by the top of the image
-    assert region_geometry(np.full((480, 640), 100.0, np.float32), intr, pose, mask) == (None, None, None, None)
+    assert region_geometry(depth, intr, pose, cut)[4] > top  # its top is higher, though not its whole height
+    assert region_geometry(np.full((480, 640), 100.0, np.float32), intr, pose, mask) == (None, None, None, None, None)
 
 
 def test_action_toward_an_offset():

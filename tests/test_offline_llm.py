@@ -209,8 +209,26 @@ def test_a_far_building_is_only_ruled_out_for_being_too_tall(llm):
     assert llm.floors_agreement(text, building(6.0, 66.0)) == 1.0
     assert llm.floors_agreement(text, building(40.0, 66.0)) == 0.0  # taller than 4 floors from anywhere
     assert llm.floors_agreement(text, building(6.0, 12.0)) == 0.0  # up close the whole height counts
+    # as far as it may be confirmed (17 + 3 m, when no move gets nearer) it is held to its floors
+    assert llm.floors_agreement(text, building(6.0, llm.cfg.confirm_distance + llm.cfg.confirm_slack)) == 0.0
     strict = OfflineLLM(OfflineConfig(far_shorter_ok=False))
     assert strict.floors_agreement(text, building(6.0, 66.0)) == 0.0
+
+
+def test_a_buildings_roof_above_the_ground_gives_its_height_when_the_view_cuts_its_base(llm):
+    def seen(top, rows=(100, 480), d=12.0):  # its base below the view, or its top above it
+        mask = np.zeros((480, 640), bool)
+        mask[rows[0]:rows[1], 100:300] = True
+        return Candidate((100, rows[0], 300, rows[1]), "building", 1.0, d, mask, (d, 0.0, 0.0), None, top=top)
+
+    text = "A pink building with 3 floors"  # 10.5 m
+    assert llm.floors_agreement(text, seen(10.8)) > 0.9  # its roof at 10.8 m: three floors
+    assert llm.floors_agreement(text, seen(15.6)) == 0.0  # four floors and more
+    assert llm.floors_agreement(text, seen(6.0)) == 0.0  # two floors at most
+    assert OfflineLLM(OfflineConfig(top_height=False)).floors_agreement(text, seen(15.6)) == 1.0  # unknown height
+    # the top of the view cuts it off: its highest point in view is only a lower bound
+    assert llm.floors_agreement(text, seen(12.0, (0, 300))) == 1.0
+    assert llm.floors_agreement(text, seen(20.0, (0, 300))) == 0.0  # already taller than three floors allow
 
 
 def test_a_building_cut_off_by_the_view_is_ruled_out_when_its_visible_part_is_too_tall(llm):

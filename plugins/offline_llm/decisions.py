@@ -43,32 +43,50 @@ class Decisions:
 
     def floors_agreement(self, text: str, candidate: Any) -> float:
         """1 unless the text gives the floors of a building and the candidate's whole height is in
-        view: then how close that height is to floors x `storey_height` (0 beyond the tolerance);
-        with `far_shorter_ok`, a building beyond `confirm_distance` is only checked for being too tall."""
+        view (or, with `top_height`, its roof: its base on the ground may be cut off): then how close
+        that height is to floors x `storey_height` (0 beyond the tolerance);
+        with `far_shorter_ok`, a building beyond `confirm_distance` + `confirm_slack` is only checked for
+        being too tall."""
         floors = floors_named(text)
         h = getattr(candidate, "height", None)
         if floors is None or canonical(candidate.label) != "building":
             return 1.0
         want = floors * self.cfg.storey_height
+        top = getattr(candidate, "top", None)
+        if h is None and top is not None and self.cfg.top_height and candidate.box[1] > 0:
+            # only its base is cut off, and a building stands on the ground: its roof's height is its
+            # height (up close a level camera rarely shows a building's base and roof together)
+            h = top
         if h is None:
             return self._cut_agreement(candidate, want)
         d = self.centre_range(candidate)
-        if h < want and self.cfg.far_shorter_ok and d is not None and d > self.cfg.confirm_distance:
+        # beyond what `identify` may confirm (its range stretches when no move gets nearer): a
+        # building judged from 20 m is held to its floors
+        if h < want and self.cfg.far_shorter_ok and d is not None \
+                and d > self.cfg.confirm_distance + self.cfg.confirm_slack:
             # from afar nearer roofs hide a building's base, so it looks shorter than it is (measured:
             # a 4-floor target 66 m off showed 4 to 8 of its 14 m); only a taller one is ruled out
             return 1.0
         return float(max(0.0, 1.0 - abs(h - want) / (self.cfg.storey_tolerance * want)))
 
     def _cut_agreement(self, candidate: Any, want: float) -> float:
-        """A building the top of the view cuts off is at least as tall as the part in view: 0 when that
-        part (its mask's median column at its median depth, for a level camera with the sensors'
-        90 degree horizontal field of view: f = width / 2) is taller than the floors allow
-        (x (1 + `storey_tolerance`) x `cut_height_margin`); else 1."""
+        """A building the top of the view cuts off is at least as tall as its highest point in view
+        (`Candidate.top`, with `top_height`) and as the part in view: 0 when either (that part: its
+        mask's median column at its median depth, for a level camera with the sensors' 90 degree
+        horizontal field of view: f = width / 2) is taller than the floors allow (x (1 +
+        `storey_tolerance`) x `cut_height_margin`); else 1."""
         margin = self.cfg.cut_height_margin
         mask, offset = getattr(candidate, "mask", None), getattr(candidate, "offset", None)
-        if margin <= 0 or mask is None or offset is None or offset[0] <= 0 or candidate.box[1] > 0:
+        if margin <= 0 or candidate.box[1] > 0:
             # only a building the top of the view cuts rises above the camera: one cut at the bottom
             # may show its roof from above, whose rows are depth, not height
+            return 1.0
+        limit = want * (1.0 + self.cfg.storey_tolerance) * margin
+        top = getattr(candidate, "top", None)
+        if top is not None and self.cfg.top_height and top > limit:
+            # the highest point in view stands that far above the ground: the building is taller still
+            return 0.0
+        if mask is None or offset is None or offset[0] <= 0:
             return 1.0
         # the median column of the mask, not the box: an oblique facade's nearest column is the
         # tallest in pixels and would overstate the height at the median depth
@@ -77,7 +95,7 @@ class Decisions:
         if len(cols) == 0:
             return 1.0
         seen = float(np.median(cols)) * offset[0] / (0.5 * mask.shape[1])
-        return 0.0 if seen > want * (1.0 + self.cfg.storey_tolerance) * margin else 1.0
+        return 0.0 if seen > limit else 1.0
 
     def context_agreement(self, text: str, candidate: Any, candidates: Sequence[Any],
                           view: Optional[np.ndarray] = None) -> float:
