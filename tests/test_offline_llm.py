@@ -105,7 +105,7 @@ def test_floors_check_uses_the_height_in_view(llm):
         return Candidate((0, 0, 10, 10), "building", 1.0, 15.0, None, (15.0, 0.0, 0.0), height)
 
     text = "A grey building with 4 floors"
-    assert llm.floors_agreement(text, building(14.0)) == pytest.approx(1.0)
+    assert llm.floors_agreement(text, building(16.0)) == pytest.approx(1.0)  # 4 x 3.5 m and the roof's 2 m
     assert llm.floors_agreement(text, building(30.0)) == 0.0
     assert llm.floors_agreement(text, building(None)) == 1.0  # cut off by the image edge: no evidence
     assert llm.floors_agreement("A grey building", building(30.0)) == 1.0
@@ -221,9 +221,9 @@ def test_a_buildings_roof_above_the_ground_gives_its_height_when_the_view_cuts_i
         mask[rows[0]:rows[1], 100:300] = True
         return Candidate((100, rows[0], 300, rows[1]), "building", 1.0, d, mask, (d, 0.0, 0.0), None, top=top)
 
-    text = "A pink building with 3 floors"  # 10.5 m
-    assert llm.floors_agreement(text, seen(10.8)) > 0.9  # its roof at 10.8 m: three floors
-    assert llm.floors_agreement(text, seen(15.6)) == 0.0  # four floors and more
+    text = "A pink building with 3 floors"  # 3 x 3.5 m and its roof: 12.5 m
+    assert llm.floors_agreement(text, seen(12.3)) > 0.9  # its roof at 12.3 m: three floors
+    assert llm.floors_agreement(text, seen(15.6)) < 0.3  # four floors
     assert llm.floors_agreement(text, seen(6.0)) == 0.0  # two floors at most
     assert OfflineLLM(OfflineConfig(top_height=False)).floors_agreement(text, seen(15.6)) == 1.0  # unknown height
     # the top of the view cuts it off: its highest point in view is only a lower bound

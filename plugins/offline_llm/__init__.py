@@ -49,6 +49,7 @@ class OfflineConfig:
     text_colour_weight: float = 0.3  # weight of "has the colours the text names" when the text names colours
     text_colour_share: float = 0.12  # share of a region in a named colour that counts as full agreement
     storey_height: float = 3.5  # metres per floor, to check "a building with N floors" against a region's height
+    roof_height: float = 2.0  # metres a building rises above its floors x storey_height (a taller ground floor, the parapet; citysim's: 2 to 3)
     storey_tolerance: float = 0.35  # relative height error at which the floor check rejects a building
     cut_height_margin: float = 1.0  # a building cut off by the image edge whose part in view exceeds its floors' height x (1 + storey_tolerance) x this is ruled out; 0: off
     top_height: bool = True  # a building's highest point in view, above the ground, is its height when only its base is cut off and a lower bound when its top is (the floors check)

@@ -44,14 +44,14 @@ class Decisions:
     def floors_agreement(self, text: str, candidate: Any) -> float:
         """1 unless the text gives the floors of a building and the candidate's whole height is in
         view (or, with `top_height`, its roof: its base on the ground may be cut off): then how close
-        that height is to floors x `storey_height` (0 beyond the tolerance);
+        that height is to floors x `storey_height` + `roof_height` (0 beyond the tolerance);
         with `far_shorter_ok`, a building beyond `confirm_distance` + `confirm_slack` is only checked for
         being too tall."""
         floors = floors_named(text)
         h = getattr(candidate, "height", None)
         if floors is None or canonical(candidate.label) != "building":
             return 1.0
-        want = floors * self.cfg.storey_height
+        want = floors * self.cfg.storey_height + self.cfg.roof_height
         top = getattr(candidate, "top", None)
         if h is None and top is not None and self.cfg.top_height and candidate.box[1] > 0:
             # only its base is cut off, and a building stands on the ground: its roof's height is its
