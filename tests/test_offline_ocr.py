@@ -117,6 +117,17 @@ def test_small_print_on_which_nothing_is_legible_neither_shows_nor_denies_the_na
                                                             "sign", [cand3])[0]
 
 
+def test_a_sign_whose_lettering_reads_as_nothing_is_never_confirmed_by_its_looks():
+    llm = OfflineLLM(OfflineConfig())
+    text = "A blue signboard with the words JADE MART"
+    blank = np.full((70, 360, 3), (40, 40, 160), np.uint8)  # seen obliquely, nothing on it reads
+    board, cand = _view_with(blank)
+    ok, conf, _ = llm.identify(blank, board, text, "sign", [cand])
+    assert not ok and conf > llm.cfg.unread_threshold  # it looks the part, and its face is its name
+    right, cand2 = _view_with(sign("JADE MART"))
+    assert llm.identify(sign("JADE MART"), right, text, "sign", [cand2])[0]
+
+
 def test_a_named_shop_is_a_shop_whatever_its_signboard():
     from avos_plugins.offline_llm.text import target_class
 

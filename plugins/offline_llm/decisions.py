@@ -235,8 +235,9 @@ class Decisions:
             # view on which no letter is legible (a poster's title is 3 pixels tall at 13 m, and the
             # level camera loses the poster nearer) neither shows nor denies the name
             need = self.cfg.unread_threshold
-            if target_class(text, category) in CS.PARTS:
-                # a shop's name is on its signboard, just above the front: in view whenever the front is
+            if target_class(text, category) in CS.PARTS or target_class(text, category) in CS.LETTER_FACES:
+                # a shop's name is on its signboard, just above the front: in view whenever the front
+                # is; a sign's is all there is to it
                 need = float("inf")
         return best_ok and best >= need, float(best), best_i
 
