@@ -126,6 +126,13 @@ def test_a_sign_whose_lettering_reads_as_nothing_is_never_confirmed_by_its_looks
     assert not ok and conf > llm.cfg.unread_threshold  # it looks the part, and its face is its name
     right, cand2 = _view_with(sign("JADE MART"))
     assert llm.identify(sign("JADE MART"), right, text, "sign", [cand2])[0]
+    # cut off by the bottom of the view, its lettering may lie outside it: judged by its looks
+    low = np.full((480, 640, 3), 120, np.uint8)
+    low[440:480, 140:500] = blank[:40]
+    mask = np.zeros((480, 640), bool)
+    mask[440:480, 140:500] = True
+    cut = Candidate((140, 440, 500, 480), "signboard", 1.0, 12.0, mask, (12.0, 0.0, -3.0), None, 8.0)
+    assert llm.identify(blank, low, text, "sign", [cut])[0]
 
 
 def test_a_named_shop_is_a_shop_whatever_its_signboard():

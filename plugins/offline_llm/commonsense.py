@@ -84,7 +84,7 @@ SMALL_PRINT = ("poster", "billboard")
 # a part a segmenter labels apart from the target, that shows the target's name: a shop's signboard
 PARTS = {"shop": ("signboard",)}
 
-# targets whose face is their lettering: one on which the name was not read is never confirmed
+# targets whose face is their lettering: one wholly in view on which the name was not read is never confirmed
 # (seen obliquely, an other shop's signboard of the same colour reads as nothing, like the target)
 LETTER_FACES = ("sign", "signboard")
 

@@ -235,11 +235,18 @@ class Decisions:
             # view on which no letter is legible (a poster's title is 3 pixels tall at 13 m, and the
             # level camera loses the poster nearer) neither shows nor denies the name
             need = self.cfg.unread_threshold
-            if target_class(text, category) in CS.PARTS or target_class(text, category) in CS.LETTER_FACES:
+            tc = target_class(text, category)
+            if tc in CS.PARTS or (tc in CS.LETTER_FACES and best_i >= 0 and self._whole(candidates[best_i].box, view)):
                 # a shop's name is on its signboard, just above the front: in view whenever the front
-                # is; a sign's is all there is to it
+                # is; a sign's is all there is to it, unless the view's edge cuts part of it off
                 need = float("inf")
         return best_ok and best >= need, float(best), best_i
+
+    @staticmethod
+    def _whole(box: Any, view: np.ndarray) -> bool:
+        """Whether the box lies wholly inside the view, touching none of its edges."""
+        x0, y0, x1, y1 = box
+        return x0 > 0 and y0 > 0 and x1 < view.shape[1] - 1 and y1 < view.shape[0] - 1
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any]) -> int:
