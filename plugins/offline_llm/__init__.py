@@ -53,7 +53,7 @@ class OfflineConfig:
     storey_tolerance: float = 0.35  # relative height error at which the floor check rejects a building
     cut_height_margin: float = 1.0  # a building cut off by the image edge whose part in view exceeds its floors' height x (1 + storey_tolerance) x this is ruled out; 0: off
     top_height: bool = True  # a building's highest point in view, above the ground, is its height when only its base is cut off and a lower bound when its top is (the floors check)
-    far_shorter_ok: bool = True  # beyond confirm_distance a building that looks shorter than its floors is not ruled out (nearer roofs hide its base)
+    far_shorter_ok: bool = True  # beyond confirm_distance + confirm_slack (as far as identify confirms) a building that looks shorter than its floors is not ruled out (nearer roofs hide its base)
     context_missing: float = 0.7  # factor on a candidate in confirmation range when nothing the text puts beside the target ("beside the lawn") is in view next to it, or its lettering names another than "next to Sunny Hotel"; 1: off
     context_radius: float = 10.0  # metres between a candidate and a neighbour beside it (median points; ranges, for regions next to it in the picture)
     inspiration: float = 1.0  # probability that a planning answer follows the exploration advice when the prompt carries it (the IPT "Inspiration"), before the exploitation advice

@@ -52,13 +52,13 @@ class Decisions:
         if floors is None or canonical(candidate.label) != "building":
             return 1.0
         want = floors * self.cfg.storey_height + self.cfg.roof_height
-        top = getattr(candidate, "top", None)
-        if h is None and top is not None and self.cfg.top_height and candidate.box[1] > 0:
+        top = getattr(candidate, "top", None) if self.cfg.top_height else None
+        if h is None and top is not None and candidate.box[1] > 0:
             # only its base is cut off, and a building stands on the ground: its roof's height is its
             # height (up close a level camera rarely shows a building's base and roof together)
             h = top
         if h is None:
-            return self._cut_agreement(candidate, want)
+            return self._cut_agreement(candidate, want, top)
         d = self.centre_range(candidate)
         # beyond what `identify` may confirm (its range stretches when no move gets nearer): a
         # building judged from 20 m is held to its floors
@@ -69,9 +69,9 @@ class Decisions:
             return 1.0
         return float(max(0.0, 1.0 - abs(h - want) / (self.cfg.storey_tolerance * want)))
 
-    def _cut_agreement(self, candidate: Any, want: float) -> float:
+    def _cut_agreement(self, candidate: Any, want: float, top: Optional[float]) -> float:
         """A building the top of the view cuts off is at least as tall as its highest point in view
-        (`Candidate.top`, with `top_height`) and as the part in view: 0 when either (that part: its
+        (`top`: `Candidate.top`, with `top_height`) and as the part in view: 0 when either (that part: its
         mask's median column at its median depth, for a level camera with the sensors' 90 degree
         horizontal field of view: f = width / 2) is taller than the floors allow (x (1 +
         `storey_tolerance`) x `cut_height_margin`); else 1."""
@@ -82,8 +82,7 @@ class Decisions:
             # may show its roof from above, whose rows are depth, not height
             return 1.0
         limit = want * (1.0 + self.cfg.storey_tolerance) * margin
-        top = getattr(candidate, "top", None)
-        if top is not None and self.cfg.top_height and top > limit:
+        if top is not None and top > limit:
             # the highest point in view stands that far above the ground: the building is taller still
             return 0.0
         if mask is None or offset is None or offset[0] <= 0:
