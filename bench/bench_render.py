@@ -47,14 +47,18 @@ from avos_plugins.citysim.render import Renderer  # noqa: E402
 from avos_plugins.citysim.scenes import SCENES  # noqa: E402
 
 
-def poses(scene, n: int) -> list[Pose]:
+def poses(city, n: int) -> list[Pose]:
+    """Lattice poses outside every closed object (the simulator never flies inside one)."""
+    scene = city.scene
     rng = np.random.default_rng(1234)
     out = []
-    for _ in range(n):
+    while len(out) < n:
         x = scene.x_min + scene.step_x * rng.integers(0, int((scene.x_max - scene.x_min) / scene.step_x) + 1)
         y = scene.y_min + scene.step_x * rng.integers(0, int((scene.y_max - scene.y_min) / scene.step_x) + 1)
         z = max(scene.z_min, 1.0) + scene.step_z * rng.integers(0, int((scene.z_max - max(scene.z_min, 1.0)) / scene.step_z) + 1)
-        out.append(Pose(float(x), float(y), float(z), float(90 * rng.integers(4)), float(rng.choice([0, -30, -60, -90]))))
+        p = Pose(float(x), float(y), float(z), float(90 * rng.integers(4)), float(rng.choice([0, -30, -60, -90])))
+        if not city.inside(p.position[None], roofs=True)[0]:
+            out.append(p)
     return out
 
 
@@ -74,7 +78,7 @@ def speed(a, city) -> dict:
     rc.render(Pose(0, 0, 10))  # BVH build
     setup_ray = time.perf_counter() - t0
     res = {k: {"wall": [], "cpu": [], "iwall": [], "icpu": []} for k in ("raycast", "raster")}
-    for p in poses(city.scene, a.frames):
+    for p in poses(city, a.frames):
         for name, r in (("raycast", rc), ("raster", rs)):
             w, c = timed(r.render, p)
             res[name]["wall"].append(w)

@@ -45,6 +45,70 @@ def test_raster_frames_match_the_ray_caster_on_random_poses_over_all_scenes():
     assert s["rgb_mad"] < 1.0  # measured about 0.05 (of 255)
 
 
+def test_closed_triangles_are_never_seen_from_behind_from_outside():
+    """What the raster renderer's back-face culling relies on: from poses outside every closed
+    object, the ray caster's first hit on a triangle marked `closed` faces the camera (but for a ray
+    that slips through a shared edge: one pixel in 24 frames when this was written)."""
+    seen, behind = 0, 0
+    for scene in SCENES:
+        city = build_city(scene, 0)
+        assert 0.3 < city.closed.mean() < 0.95  # buildings and grounded boxes are, cars and signs are not
+        rc = R.Renderer(city)
+        V = city.vertices[city.triangles]
+        # the side the raster renderer culls: the triangle's own normal, turned to agree with its outward one
+        normal = np.cross(V[:, 1] - V[:, 0], V[:, 2] - V[:, 0])
+        normal *= np.sign(np.einsum("ij,ij->i", normal, city.tri_attr[:, 10:13]))[:, None]
+        for pose in raster.random_poses(city, 4, seed=40 + int(scene)):
+            _, _, prim, _, _ = rc._hits(pose)
+            hit = np.flatnonzero(prim < len(normal))
+            shut = hit[city.closed[prim[hit]]]
+            facing = np.einsum("ij,ij->i", rc._rays[shut, 3:6], normal[prim[shut]])
+            seen += len(shut)
+            behind += int(np.count_nonzero(facing >= 0))
+    assert seen > 10 ** 6 and behind <= 1e-5 * seen, (behind, seen)
+
+
+def test_which_boxes_are_closed():
+    from avos_plugins.citysim.mesh import MeshBuilder
+    from avos_plugins.citysim.textures import Tex
+
+    mb = MeshBuilder()
+    tex = Tex(0, 0, 4, 4)
+    mb.box(0, 0, 0.0, 0, 1, 1, 1, tex, 1, 0)                 # on the ground
+    mb.box(5, 0, C.SIDEWALK_Z, 0, 1, 1, 1, tex, 2, 0)        # on a sidewalk
+    mb.box(9, 0, 2.0, 0, 1, 1, 1, tex, 3, 0)                 # floating, open below: a camera under it sees in
+    mb.box(13, 0, 2.0, 0, 1, 1, 1, tex, 4, 0, bottom=True)   # floating, closed
+    mb.quad([0, 0, 5], [1, 0, 0], [0, 1, 0], tex, 5, 0)     # a lone panel
+    with mb.closed():
+        mb.quad([0, 0, 6], [1, 0, 0], [0, 1, 0], tex, 6, 0)
+    _, _, _, ids, closed = mb.arrays()
+    assert {i: bool(closed[ids[:, 0] == i].all()) for i in range(1, 7)} == {1: True, 2: True, 3: False, 4: True, 5: False, 6: True}
+    assert {i: bool(closed[ids[:, 0] == i].any()) for i in (3, 5)} == {3: False, 5: False}
+
+
+@needs_gl
+def test_raster_draws_open_triangles_from_both_sides():
+    """Floating boxes without a bottom (a car's body, a sign's panel): their triangles are not culled,
+    whichever side the camera looks at them from (as the ray caster sees them)."""
+    city = build_city("1", 0)
+    rc, rs = R.Renderer(city), raster.RasterRenderer(city)
+    V = city.vertices[city.triangles]
+    floating = np.flatnonzero(~city.closed & (V[:, :, 2].min(axis=1) > 1.5))
+    assert len(floating)
+    for t in floating[:: max(1, len(floating) // 4)][:4]:
+        g = np.cross(V[t, 1] - V[t, 0], V[t, 2] - V[t, 0])
+        g /= np.linalg.norm(g)
+        for side in (1.0, -1.0):
+            d = -side * g  # looking at the triangle from the side `side * g` points to
+            eye = V[t].mean(axis=0) + side * 0.8 * g
+            pose = Pose(float(eye[0]), float(eye[1]), float(eye[2]), float(np.degrees(np.arctan2(d[1], d[0]))),
+                        float(np.degrees(np.arcsin(np.clip(d[2], -1.0, 1.0)))))
+            a, b = rc.render(pose), rs.render(pose)
+            oid = int(city.tri_ids[t, 0])
+            assert np.count_nonzero(a[2] == oid) > 0
+            assert np.mean(a[2] == b[2]) >= 0.99, (t, side)
+
+
 @needs_gl
 def test_raster_is_deterministic_and_its_oracle_paths_agree():
     city = build_city("2", 0)

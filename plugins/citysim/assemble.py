@@ -25,11 +25,12 @@ NEAR_M = 8.0  # footprint gap below which two objects are "near" each other
 
 def assemble(g: CityBuilder) -> City:
     """The city `g` has built: its objects completed with bounds and derived attributes."""
-    V, F, A, I = g.mb.arrays()
+    V, F, A, I, closed = g.mb.arrays()
     object_bounds(g.objects, V, F, I, g.outskirts, g.ext)
     derived_attrs(g.objects, g.spec, g.outskirts)
     near(g.objects, g.outskirts)
-    return City(g.spec, g.seed, g.objects, V, F, A, I, g.atlas.finish(), outskirts_id=g.outskirts or -1, extent=g.ext)
+    return City(g.spec, g.seed, g.objects, V, F, A, I, g.atlas.finish(), outskirts_id=g.outskirts or -1, extent=g.ext,
+                closed=closed)
 
 
 def object_bounds(objects: list[CityObject], V, F, I, outskirts: int, ext) -> None:

@@ -117,7 +117,7 @@ def _city_data(scene_id: str, seed: int) -> dict[str, Any]:
     gen.generate()
     c = gen.finish()
     return dict(objects=c.objects, vertices=c.vertices, triangles=c.triangles, tri_attr=c.tri_attr, tri_ids=c.tri_ids,
-                atlas=c.atlas, outskirts_id=c.outskirts_id, extent=c.extent)
+                atlas=c.atlas, outskirts_id=c.outskirts_id, extent=c.extent, closed=c.closed)
 
 
 def build_city(scene_id: str, seed: int) -> City:

@@ -71,24 +71,25 @@ def building(g: CityBuilder, lot, yaw: float) -> None:
 
     def volume(cc, fr: float, dp: float, zb: float, h: float, ground: bool) -> None:
         """Walls (a ground-floor band when `ground`), roof and parapet of one box of the building."""
-        sides = [(f, lat, fr, dp), (-f, -lat, fr, dp), (lat, -f, dp, fr), (-lat, f, dp, fr)]
-        for n, right, width, dist in sides:
-            fc = cc + n * dist / 2
-            gh = 4.5 if ground else 0.0
-            if ground:
-                mb.face(fc + np.array([0, 0, zb + gh / 2]), n, right, width / 2, gh / 2, ground_tex, bid,
-                        CLS["building"], (width / 3.0, 1.0))
-            uh = h - gh
-            if uh > 0:
-                mb.face(fc + np.array([0, 0, zb + gh + uh / 2]), n, right, width / 2, uh / 2, up, bid,
-                        CLS["building"], (width / 3.0, uh / 3.5))
-        mb.face(cc + np.array([0, 0, zb + h]), np.array([0, 0, 1.0]), -lat, fr / 2, dp / 2, tex["roof"], bid,
-                CLS["building"], (fr / 4.0, dp / 4.0))
-        # a parapet rim makes roofs read as roofs from above
-        for n, right, width, dist in sides:
-            pc = cc + n * (dist / 2 - 0.15)
-            mb.box(pc[0], pc[1], zb + h, math.degrees(math.atan2(n[1], n[0])), width, 0.3, 0.6, rim, bid,
-                   CLS["building"])
+        with mb.closed():  # open only at its base, which stands on the ground or on the box below
+            sides = [(f, lat, fr, dp), (-f, -lat, fr, dp), (lat, -f, dp, fr), (-lat, f, dp, fr)]
+            for n, right, width, dist in sides:
+                fc = cc + n * dist / 2
+                gh = 4.5 if ground else 0.0
+                if ground:
+                    mb.face(fc + np.array([0, 0, zb + gh / 2]), n, right, width / 2, gh / 2, ground_tex, bid,
+                            CLS["building"], (width / 3.0, 1.0))
+                uh = h - gh
+                if uh > 0:
+                    mb.face(fc + np.array([0, 0, zb + gh + uh / 2]), n, right, width / 2, uh / 2, up, bid,
+                            CLS["building"], (width / 3.0, uh / 3.5))
+            mb.face(cc + np.array([0, 0, zb + h]), np.array([0, 0, 1.0]), -lat, fr / 2, dp / 2, tex["roof"], bid,
+                    CLS["building"], (fr / 4.0, dp / 4.0))
+            # a parapet rim makes roofs read as roofs from above
+            for n, right, width, dist in sides:
+                pc = cc + n * (dist / 2 - 0.15)
+                mb.box(pc[0], pc[1], zb + h, math.degrees(math.atan2(n[1], n[0])), width, 0.3, 0.6, rim, bid,
+                       CLS["building"])
 
     # tall buildings on wide lots: a two-floor podium (the shops) with a set-back tower on it
     tower = floors >= 6 and frontage > 14 and depth > 12 and r.random() < 0.45

@@ -59,14 +59,15 @@ class City:
 
     `seed` is the seed the city was generated from, `outskirts_id` the id of the open fields
     around it (the renderers' analytic ground plane; -1 when there are none) and `extent` the
-    generated area (x0, y0, x1, y1): the scene bounds plus the spec's margin.
+    generated area (x0, y0, x1, y1): the scene bounds plus the spec's margin. `closed` (T,) bool marks
+    the triangles that bound a closed volume (`MeshBuilder.closed`; default: none do).
     """
 
     vocabulary: tuple[str, ...] = VOCABULARY
 
     def __init__(self, spec: SceneSpec, seed: int, objects: list[CityObject], vertices: np.ndarray,
                  triangles: np.ndarray, tri_attr: np.ndarray, tri_ids: np.ndarray, atlas: np.ndarray, *,
-                 outskirts_id: int, extent: tuple[float, float, float, float]):
+                 outskirts_id: int, extent: tuple[float, float, float, float], closed: Optional[np.ndarray] = None):
         self.spec, self.seed = spec, int(seed)
         self.scene: SceneInfo = spec.info()
         self.outskirts_id, self.extent = int(outskirts_id), extent
@@ -74,6 +75,7 @@ class City:
         self._by_id = {o.id: o for o in objects}
         self.vertices, self.triangles = vertices, triangles
         self.tri_attr, self.tri_ids = tri_attr, tri_ids
+        self.closed = np.zeros(len(triangles), bool) if closed is None else np.asarray(closed, bool)
         self.atlas = atlas
         self._rc = None
         self._lock = threading.Lock()
@@ -164,6 +166,27 @@ class City:
 
     def move_blocked(self, p0, p1, clearance: float) -> bool:
         return bool(self.moves_blocked(np.asarray(p0)[None], np.asarray(p1)[None], clearance)[0])
+
+    def inside(self, P, roofs: bool = False) -> np.ndarray:
+        """(N,) bool: is each point inside a closed object (a building's hollow shell is clear of its
+        walls but unreachable)? An upward ray from inside crosses the mesh an odd number of times.
+
+        The count is even inside a podium under its tower (the tower stands open on the podium's
+        roof); `roofs` also calls a point inside when the first surface straight above it is a closed
+        one seen from behind. The benchmark generator counts crossings only (its tasks stay as they
+        were; such points have no path out and make no task).
+        """
+        import open3d as o3d
+
+        pts = np.asarray(P, np.float32).reshape(-1, 3)
+        rays = o3d.core.Tensor(np.concatenate([pts, np.tile(np.float32([0.0, 0.0, 1.0]), (len(pts), 1))], axis=1))
+        out = self.raycasting_scene.count_intersections(rays, nthreads=1).numpy() % 2 == 1
+        if roofs:
+            prim = self.raycasting_scene.cast_rays(rays, nthreads=1)["primitive_ids"].numpy().astype(np.int64)
+            hit = prim < len(self.triangles)
+            t = prim[hit]
+            out[np.flatnonzero(hit)[self.closed[t] & (self.tri_attr[t, 12] > 0)]] = True
+        return out
 
     def point_clear(self, P, clearance: float) -> np.ndarray:
         """(N,) bool: is each point farther than `clearance` from every surface?"""

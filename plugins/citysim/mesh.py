@@ -3,11 +3,17 @@
 Every triangle carries its instance id, its class id, its outward normal and an affine map from
 the hit's barycentric coordinates to texture pixels of one atlas tile (repeated for facades,
 paving, bays). Keeping this per triangle turns shading into a handful of numpy gathers.
+
+Triangles also say whether they bound a closed volume (`closed`): a camera outside every volume
+never sees such a triangle from behind, so a rasteriser may cull its back (see `MeshBuilder.closed`).
 """
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
+from avos_plugins.citysim.city import SIDEWALK_Z
 from avos_plugins.citysim.textures import Tex
 
 Z = np.array([0.0, 0.0, 1.0])
@@ -32,7 +38,29 @@ class MeshBuilder:
         self.tris: list[np.ndarray] = []
         self.attr: list[np.ndarray] = []   # per triangle: s0 ds1 ds2 t0 dt1 dt2 tx ty tw th nx ny nz
         self.ids: list[np.ndarray] = []    # per triangle: instance, class
+        self.shut: list[np.ndarray] = []   # per triangle: bounds a closed volume
         self.n = 0
+        self._closed = 0
+
+    @contextlib.contextmanager
+    def closed(self):
+        """Triangles added inside this block bound a closed volume, outward normals out.
+
+        "Closed" as a camera can tell: the volume may stand open on the ground or on a roof, since no
+        pose the simulator allows (above the sidewalks, outside every volume) looks into it from there.
+        """
+        self._closed += 1
+        try:
+            yield
+        finally:
+            self._closed -= 1
+
+    def _closed_if(self, cond: bool):
+        return self.closed() if cond else contextlib.nullcontext()
+
+    def _ids(self, inst: int, cls: int, n: int) -> None:
+        self.ids.append(np.tile(np.array([[inst, cls]]), (n, 1)))
+        self.shut.append(np.full(n, self._closed > 0))
 
     # --- primitives -------------------------------------------------------------------------
 
@@ -80,7 +108,7 @@ class MeshBuilder:
         rows = rows.reshape(-1, 6)
         extra = np.tile(np.array([tex.x, tex.y, tex.w, tex.h, *normal]), (len(rows), 1))
         self.attr.append(np.concatenate([rows, extra], axis=1))
-        self.ids.append(np.tile(np.array([[inst, cls]]), (len(rows), 1)))
+        self._ids(inst, cls, len(rows))
 
     def _quad1(self, p0, u, v, su, sv, tex: Tex, normal, inst: int, cls: int) -> None:
         base = self.n
@@ -93,7 +121,7 @@ class MeshBuilder:
         self.attr.append(np.array([
             [s0, s1 - s0, s1 - s0, t0, 0.0, t1 - t0, tex.x, tex.y, tex.w, tex.h, nx, ny, nz],
             [s0, s1 - s0, 0.0, t0, t1 - t0, t1 - t0, tex.x, tex.y, tex.w, tex.h, nx, ny, nz]]))
-        self.ids.append(np.array([[inst, cls], [inst, cls]]))
+        self._ids(inst, cls, 2)
 
     def face(self, center, normal, right, half_w: float, half_h: float, tex: Tex, inst: int, cls: int,
              rep=(1.0, 1.0)) -> None:
@@ -119,13 +147,14 @@ class MeshBuilder:
         def pick(key: str) -> Tex:
             return t.get(key) or t.get("side" if key in ("back", "left", "right") else "", None) or t["all"]
 
-        self.face(c + f * d / 2, f, lat, w / 2, h / 2, pick("front"), inst, cls, rep.get("front", (1, 1)))
-        self.face(c - f * d / 2, -f, -lat, w / 2, h / 2, pick("back"), inst, cls, rep.get("back", (1, 1)))
-        self.face(c + lat * w / 2, lat, -f, d / 2, h / 2, pick("left"), inst, cls, rep.get("left", (1, 1)))
-        self.face(c - lat * w / 2, -lat, f, d / 2, h / 2, pick("right"), inst, cls, rep.get("right", (1, 1)))
-        self.face(c + Z * h / 2, Z, -lat, w / 2, d / 2, pick("top"), inst, cls, rep.get("top", (1, 1)))
-        if bottom:
-            self.face(c - Z * h / 2, -Z, lat, w / 2, d / 2, pick("bottom"), inst, cls)
+        with self._closed_if(bottom or z0 <= SIDEWALK_Z + 1e-6):
+            self.face(c + f * d / 2, f, lat, w / 2, h / 2, pick("front"), inst, cls, rep.get("front", (1, 1)))
+            self.face(c - f * d / 2, -f, -lat, w / 2, h / 2, pick("back"), inst, cls, rep.get("back", (1, 1)))
+            self.face(c + lat * w / 2, lat, -f, d / 2, h / 2, pick("left"), inst, cls, rep.get("left", (1, 1)))
+            self.face(c - lat * w / 2, -lat, f, d / 2, h / 2, pick("right"), inst, cls, rep.get("right", (1, 1)))
+            self.face(c + Z * h / 2, Z, -lat, w / 2, d / 2, pick("top"), inst, cls, rep.get("top", (1, 1)))
+            if bottom:
+                self.face(c - Z * h / 2, -Z, lat, w / 2, d / 2, pick("bottom"), inst, cls)
 
     def ground(self, x0: float, y0: float, x1: float, y1: float, z: float, tex: Tex, inst: int, cls: int,
                tile_m: tuple[float, float] | None = None, yaw: float = 0.0) -> None:
@@ -143,50 +172,53 @@ class MeshBuilder:
         """An n-sided vertical prism (or frustum when `r_top` differs): poles, hydrants, trunks."""
         r_top = r if r_top is None else r_top
         a = np.linspace(0, 2 * np.pi, sides + 1)
-        for i in range(sides):
-            p = [np.array([cx + rr * np.cos(a[k]), cy + rr * np.sin(a[k]), zz])
-                 for k, rr, zz in ((i, r_top, z1), (i + 1, r_top, z1), (i + 1, r, z0), (i, r, z0))]
-            self._poly4(p, tex, inst, cls, outward=np.array([np.cos(a[i] + np.pi / sides), np.sin(a[i] + np.pi / sides), 0]))
-        if top:
-            self.disc(cx, cy, z1, r_top, tex, inst, cls, sides)
+        with self._closed_if(top and z0 <= SIDEWALK_Z + 1e-6):
+            for i in range(sides):
+                p = [np.array([cx + rr * np.cos(a[k]), cy + rr * np.sin(a[k]), zz])
+                     for k, rr, zz in ((i, r_top, z1), (i + 1, r_top, z1), (i + 1, r, z0), (i, r, z0))]
+                self._poly4(p, tex, inst, cls, outward=np.array([np.cos(a[i] + np.pi / sides), np.sin(a[i] + np.pi / sides), 0]))
+            if top:
+                self.disc(cx, cy, z1, r_top, tex, inst, cls, sides)
 
     def disc(self, cx: float, cy: float, z: float, r: float, tex: Tex, inst: int, cls: int, sides: int = 8,
              apex: float = 0.0) -> None:
         """A horizontal n-gon (a cone when `apex` > 0: pavilion roofs, tree tops)."""
         a = np.linspace(0, 2 * np.pi, sides + 1)
         c = np.array([cx, cy, z + apex])
-        for i in range(sides):
-            p1 = np.array([cx + r * np.cos(a[i]), cy + r * np.sin(a[i]), z])
-            p2 = np.array([cx + r * np.cos(a[i + 1]), cy + r * np.sin(a[i + 1]), z])
-            self._tri(c, p1, p2, tex, inst, cls)
-        if apex > 0:
-            for i in range(sides):  # underside, seen from below
+        with self._closed_if(apex > 0):
+            for i in range(sides):
                 p1 = np.array([cx + r * np.cos(a[i]), cy + r * np.sin(a[i]), z])
                 p2 = np.array([cx + r * np.cos(a[i + 1]), cy + r * np.sin(a[i + 1]), z])
-                self._tri(np.array([cx, cy, z]), p2, p1, tex, inst, cls)
+                self._tri(c, p1, p2, tex, inst, cls)
+            if apex > 0:
+                for i in range(sides):  # underside, seen from below
+                    p1 = np.array([cx + r * np.cos(a[i]), cy + r * np.sin(a[i]), z])
+                    p2 = np.array([cx + r * np.cos(a[i + 1]), cy + r * np.sin(a[i + 1]), z])
+                    self._tri(np.array([cx, cy, z]), p2, p1, tex, inst, cls)
 
     def blob(self, cx: float, cy: float, z0: float, z1: float, r: float, tex: Tex, inst: int, cls: int,
              sides: int = 6, rng: np.random.Generator | None = None) -> None:
         """A rounded crown: rings of a lathe profile, slightly jittered."""
-        prof = np.array([[0.0, 0.3], [0.3, 0.95], [0.7, 0.85], [1.0, 0.2]])
-        a = np.linspace(0, 2 * np.pi, sides + 1) + (rng.uniform(0, 1) if rng is not None else 0.0)
-        rings = []
-        for t, s in prof:
-            rr = r * s * (1 + (rng.uniform(-0.12, 0.12, sides + 1) if rng is not None else 0.0))
-            rr[-1] = rr[0]
-            rings.append(np.stack([cx + rr * np.cos(a), cy + rr * np.sin(a), np.full(sides + 1, z0 + t * (z1 - z0))], 1))
-        for k in range(len(rings) - 1):
-            lo, hi = rings[k], rings[k + 1]
+        with self.closed():
+            prof = np.array([[0.0, 0.3], [0.3, 0.95], [0.7, 0.85], [1.0, 0.2]])
+            a = np.linspace(0, 2 * np.pi, sides + 1) + (rng.uniform(0, 1) if rng is not None else 0.0)
+            rings = []
+            for t, s in prof:
+                rr = r * s * (1 + (rng.uniform(-0.12, 0.12, sides + 1) if rng is not None else 0.0))
+                rr[-1] = rr[0]
+                rings.append(np.stack([cx + rr * np.cos(a), cy + rr * np.sin(a), np.full(sides + 1, z0 + t * (z1 - z0))], 1))
+            for k in range(len(rings) - 1):
+                lo, hi = rings[k], rings[k + 1]
+                for i in range(sides):
+                    mid = (a[i] + a[i + 1]) / 2
+                    self._poly4([hi[i], hi[i + 1], lo[i + 1], lo[i]], tex, inst, cls,
+                                outward=np.array([np.cos(mid), np.sin(mid), 0.4 * (k - 1.0)]))
+            top = rings[-1]
             for i in range(sides):
-                mid = (a[i] + a[i + 1]) / 2
-                self._poly4([hi[i], hi[i + 1], lo[i + 1], lo[i]], tex, inst, cls,
-                            outward=np.array([np.cos(mid), np.sin(mid), 0.4 * (k - 1.0)]))
-        top = rings[-1]
-        for i in range(sides):
-            self._tri(np.array([cx, cy, z1 + 0.1 * (z1 - z0)]), top[i], top[i + 1], tex, inst, cls)
-        bot = rings[0]
-        for i in range(sides):
-            self._tri(np.array([cx, cy, z0]), bot[i + 1], bot[i], tex, inst, cls)
+                self._tri(np.array([cx, cy, z1 + 0.1 * (z1 - z0)]), top[i], top[i + 1], tex, inst, cls)
+            bot = rings[0]
+            for i in range(sides):
+                self._tri(np.array([cx, cy, z0]), bot[i + 1], bot[i], tex, inst, cls)
 
     # --- low level ----------------------------------------------------------------------------
 
@@ -208,7 +240,7 @@ class MeshBuilder:
         rows = [[st[a, 0], st[b, 0] - st[a, 0], st[c, 0] - st[a, 0], st[a, 1], st[b, 1] - st[a, 1],
                  st[c, 1] - st[a, 1], tex.x, tex.y, tex.w, tex.h, *n] for a, b, c in tri]
         self.attr.append(np.array(rows))
-        self.ids.append(np.array([[inst, cls], [inst, cls]]))
+        self._ids(inst, cls, 2)
 
     def _tri(self, a, b, c, tex: Tex, inst: int, cls: int) -> None:
         a, b, c = (np.asarray(q, float) for q in (a, b, c))
@@ -223,9 +255,10 @@ class MeshBuilder:
         self.tris.append(np.array([[0, 1, 2]]) + base)
         cx, cy = tex.w / 2, tex.h / 2
         self.attr.append(np.array([[cx, 0, 0, cy, 0, 0, tex.x, tex.y, tex.w, tex.h, *n]]))
-        self.ids.append(np.array([[inst, cls]]))
+        self._ids(inst, cls, 1)
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """vertices (V,3) float32, triangles (T,3) uint32, attributes (T,13) float32, ids (T,2) int32."""
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """vertices (V,3) float32, triangles (T,3) uint32, attributes (T,13) float32, ids (T,2) int32, closed (T,) bool."""
         return (np.concatenate(self.verts).astype(np.float32), np.concatenate(self.tris).astype(np.uint32),
-                np.concatenate(self.attr).astype(np.float32), np.concatenate(self.ids).astype(np.int32))
+                np.concatenate(self.attr).astype(np.float32), np.concatenate(self.ids).astype(np.int32),
+                np.concatenate(self.shut))

@@ -38,6 +38,7 @@ NEAR = 1e-3  # metres: the near plane; there is no far plane (reversed float dep
 SHADOW_RES = 4096  # shadow map side (texels) over the city's extent
 CHUNK_M = 16.0  # metres: triangles are grouped in ground cells of this size, cells outside the view are not drawn
 TALL_FIRST = True  # within a cell, draw the highest triangles first
+FRONT_FACE = "cw"  # a triangle wound counter-clockwise about its normal appears clockwise in the window (rows run down)
 
 _VS = """
 #version 330
@@ -342,6 +343,18 @@ class _CityGL:
         tri[:, 1] = ti[:, 7]
         tri[:, 2] = tb.shade[:n].astype(np.int32)
         tri[:, 3] = _pack_ids(tb.inst[:n], tb.cls[:n])
+        # back faces are culled: a closed volume's triangle is wound to face along its outward normal,
+        # and every other triangle is drawn twice, once wound each way, so that one copy faces the camera
+        shut = np.asarray(city.closed, bool)
+        geo = np.cross(V[:, 1] - V[:, 0], V[:, 2] - V[:, 0])
+        turn = shut & (np.einsum("ij,ij->i", geo, A[:, 10:13]) < 0)
+        V[turn] = V[turn][:, [0, 2, 1]]
+        st[turn] = st[turn][:, [0, 2, 1]]
+        both = np.flatnonzero(~shut)
+        V = np.concatenate([V, V[both][:, [0, 2, 1]]])
+        st = np.concatenate([st, st[both][:, [0, 2, 1]]])
+        tri = np.concatenate([tri, tri[both]])
+        n = len(V)
         # cells on the ground plane; a triangle belongs to the cell of its centroid, cell boxes
         # are the union of their triangles' boxes
         cen = V.mean(axis=1)
@@ -370,7 +383,6 @@ class _CityGL:
         rec["st"] = st.reshape(-1, 2)
         rec["tri"] = np.repeat(tri, 3, axis=0)
         self.vertex_bytes = rec.tobytes()
-        self.positions = np.ascontiguousarray(V.reshape(-1, 3))
         self.n = n
         self.atlas = np.ascontiguousarray(city.atlas)
         self.haze = np.ascontiguousarray(tb.haze.astype(np.int32)[None, :])
@@ -572,7 +584,8 @@ class RasterRenderer:
         self.fbo.use()
         ctx.viewport = (0, 0, W, H)
         ctx.enable(ctx.DEPTH_TEST)
-        ctx.disable(ctx.CULL_FACE)
+        ctx.enable(ctx.CULL_FACE)
+        ctx.front_face = FRONT_FACE
         ctx.depth_func = ">"
         g.gl.glClearDepth(0.0)  # only the depth: the background pass writes every pixel no triangle did
         g.gl.glClear(GL_DEPTH_BUFFER_BIT)
@@ -592,6 +605,7 @@ class RasterRenderer:
         u["pix"] = pix
         u["haze_tab"] = 1
         ctx.depth_func = ">="  # the background's depth is 0: it passes only where nothing was drawn
+        ctx.disable(ctx.CULL_FACE)
         self._bg_vao(bg).render(mode=ctx.TRIANGLES, vertices=3)
 
     def _bg_vao(self, prog):
@@ -756,15 +770,15 @@ def make_renderer(kind: str, city: City, intrinsics: Optional[Intrinsics] = None
 # --- equivalence with the ray caster ------------------------------------------------------------
 
 def random_poses(city: City, n: int, seed: int = 0, clearance: float = 0.5) -> list[Pose]:
-    """`n` poses drawn uniformly over the scene's flight volume (clear of surfaces by `clearance`),
-    yaw uniform, pitch uniform in [-90, 0] degrees."""
+    """`n` poses drawn uniformly over the scene's flight volume (clear of surfaces by `clearance`, and
+    outside every closed object, as the simulator's poses are), yaw uniform, pitch uniform in [-90, 0] degrees."""
     s = city.scene
     rng = np.random.default_rng(seed)
     out: list[Pose] = []
     while len(out) < n:
         p = np.array([rng.uniform(s.x_min, s.x_max), rng.uniform(s.y_min, s.y_max), rng.uniform(max(s.z_min, 1.0), s.z_max)])
         yaw, pitch = float(rng.uniform(-180.0, 180.0)), float(rng.uniform(-90.0, 0.0))
-        if city.point_clear(p[None], clearance)[0]:
+        if city.point_clear(p[None], clearance)[0] and not city.inside(p[None], roofs=True)[0]:
             out.append(Pose(float(p[0]), float(p[1]), float(p[2]), yaw, pitch))
     return out
 

@@ -101,14 +101,8 @@ class CityContext:
         self._images: dict[int, str] = {}  # object id -> its target image's file name
 
     def _free_nodes(self, P: np.ndarray) -> np.ndarray:
-        """Nodes clear of every surface and not inside a closed object (a building's hollow shell is
-        clear of its walls but unreachable): an upward ray from inside crosses the mesh an odd number of times."""
-        import open3d as o3d
-
-        clear = np.asarray(self.city.point_clear(P, self.params.clearance), bool)
-        rays = np.concatenate([P, np.tile([0.0, 0.0, 1.0], (len(P), 1))], axis=1).astype(np.float32)
-        crossings = self.city.raycasting_scene.count_intersections(o3d.core.Tensor(rays), nthreads=1).numpy()
-        return clear & (crossings % 2 == 0)
+        """Nodes clear of every surface and not inside a closed object (`City.inside`)."""
+        return np.asarray(self.city.point_clear(P, self.params.clearance), bool) & ~self.city.inside(P)
 
     def blocked(self, S: np.ndarray, T: np.ndarray, K: np.ndarray) -> np.ndarray:
         """Which lattice moves S[i] -> T[i] (direction K[i]) the simulator refuses; cached per city.
