@@ -19,6 +19,7 @@ from avos_plugins.citysim.textures import Tex
 Z = np.array([0.0, 0.0, 1.0])
 EPS = 0.02  # texture pixels kept away from a non-repeating tile's edge
 MAX_EDGE = 12.0  # metres: longer quads are split (see `quad`)
+STANDING_Z = SIDEWALK_Z + 1e-6  # a volume whose base is no higher stands on the ground or a sidewalk: no camera sees under it
 
 
 def _cross(a, b) -> np.ndarray:
@@ -147,7 +148,7 @@ class MeshBuilder:
         def pick(key: str) -> Tex:
             return t.get(key) or t.get("side" if key in ("back", "left", "right") else "", None) or t["all"]
 
-        with self._closed_if(bottom or z0 <= SIDEWALK_Z + 1e-6):
+        with self._closed_if(bottom or z0 <= STANDING_Z):
             self.face(c + f * d / 2, f, lat, w / 2, h / 2, pick("front"), inst, cls, rep.get("front", (1, 1)))
             self.face(c - f * d / 2, -f, -lat, w / 2, h / 2, pick("back"), inst, cls, rep.get("back", (1, 1)))
             self.face(c + lat * w / 2, lat, -f, d / 2, h / 2, pick("left"), inst, cls, rep.get("left", (1, 1)))
@@ -172,7 +173,7 @@ class MeshBuilder:
         """An n-sided vertical prism (or frustum when `r_top` differs): poles, hydrants, trunks."""
         r_top = r if r_top is None else r_top
         a = np.linspace(0, 2 * np.pi, sides + 1)
-        with self._closed_if(top and z0 <= SIDEWALK_Z + 1e-6):
+        with self._closed_if(top and z0 <= STANDING_Z):
             for i in range(sides):
                 p = [np.array([cx + rr * np.cos(a[k]), cy + rr * np.sin(a[k]), zz])
                      for k, rr, zz in ((i, r_top, z1), (i + 1, r_top, z1), (i + 1, r, z0), (i, r, z0))]
