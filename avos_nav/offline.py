@@ -24,8 +24,9 @@ class OfflineKit(Protocol):
       similarity of the target image to an image (region), with the colours `text` names, in [0, 1]
     - ``identify(target_image, view, text, category, candidates, closer=True)``: (identified, confidence, index);
       ``closer=False`` says no move brings the agent nearer, so the confirmation range may stretch to the success radius
-    - ``sighting(target_image, view, text, category, candidates)``: index of the candidate that
-      looks like the target at any distance, -1 when none
+    - ``sighting(target_image, view, text, category, candidates)``: (index, score) of the candidate that
+      looks like the target at any distance, (-1, 0.0) when none
+    - ``pursuit_margin``: a new sighting replaces the one pursued only when it scores at least the pursued one's less this
     - ``target_like(label, text, category)``: whether a detected label is the target's class or a look-alike
     - ``default_action(feasible, rng)``: the documented action when no advice is taken
     - ``rng(*keys)``: a numpy Generator seeded from the configured seed and the keys
@@ -34,6 +35,7 @@ class OfflineKit(Protocol):
 
     vocabulary: Sequence[str]
     inspiration: float
+    pursuit_margin: float
 
     def target_class(self, text: str, category: Optional[str]) -> Optional[str]: ...
 
@@ -49,7 +51,7 @@ class OfflineKit(Protocol):
                  candidates: Sequence[Candidate], closer: bool = True) -> tuple[bool, float, int]: ...
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
-                 candidates: Sequence[Candidate]) -> int: ...
+                 candidates: Sequence[Candidate]) -> tuple[int, float]: ...
 
     def target_like(self, label: str, text: str, category: Optional[str]) -> bool: ...
 

@@ -270,6 +270,25 @@ def test_a_look_alike_past_the_depth_clip_is_flown_to_only_when_nothing_in_range
     assert far.aim == far.beyond and near.aim == near.offset
 
 
+def test_a_strong_sighting_pursued_is_not_dropped_for_a_weaker_one_elsewhere(llm):
+    target, _ = scene_with((200, 30, 30))
+    red, mask = scene_with((200, 30, 30))
+    feasible = (Action.GO_FORWARD, Action.TURN_LEFT, Action.GO_LEFT, Action.GO_RIGHT)
+    cand = Candidate((40, 30, 80, 70), "car", 0.9, 40.0, mask, (40.0, -3.0, 0.0))
+    score = llm.sighting(target, red, "a red car", "vehicle", [cand])[1]
+    pursued = (60.0, 40.0, 0.0)  # the earlier sighting: ahead and to the left
+
+    def ask(llm, probability, at=pursued):
+        return llm.ask(PlanningQuery("a red car", red, feasible, target, "vehicle", None, None, [cand], "stop", "t", 0,
+                                     pursuit=Advice(Action.GO_LEFT, probability), pursued=at), Counter())
+
+    a = ask(llm, score)
+    assert (a.source, a.candidate, a.action, a.confidence) == ("approach", 0, Action.GO_FORWARD, score)
+    assert ask(llm, score + llm.cfg.pursuit_margin + 0.01).source == "pursuit"  # it looked more like the target
+    assert ask(llm, 1.0, at=(38.0, -1.0, 1.0)).source == "approach"  # the pursued place itself, seen again
+    assert ask(OfflineLLM(OfflineConfig(pursuit_margin=float("inf"))), 1.0).source == "approach"
+
+
 def test_a_region_past_the_depth_clip_gets_the_point_on_its_ray_at_the_clip():
     from avos_core.types import Detections, Intrinsics, Observation, Pose
     from avos_nav.queries import candidate_from_detection
@@ -303,4 +322,4 @@ def test_a_look_alike_is_flown_to_but_never_confirmed(llm):
     assert identify(llm, "truck", 12.0) and not identify(llm, "car", 12.0)  # up close a car is not a pickup truck
     assert identify(OfflineLLM(OfflineConfig(confirm_look_alikes=True)), "car", 12.0)
     assert llm.sighting(target, red, "a red pickup truck", "vehicle",
-                        [Candidate((40, 30, 80, 70), "car", 0.9, 60.0, mask, (60.0, 0.0, -2.0))]) == 0  # still flown to
+                        [Candidate((40, 30, 80, 70), "car", 0.9, 60.0, mask, (60.0, 0.0, -2.0))])[0] == 0  # still flown to

@@ -56,6 +56,7 @@ class OfflineConfig:
     far_shorter_ok: bool = True  # beyond confirm_distance + confirm_slack (as far as identify confirms) a building that looks shorter than its floors is not ruled out (nearer roofs hide its base)
     context_missing: float = 0.7  # factor on a candidate in confirmation range when nothing the text puts beside the target ("beside the lawn") is in view next to it, or its lettering names another than "next to Sunny Hotel"; 1: off
     context_radius: float = 10.0  # metres between a candidate and a neighbour beside it (median points; ranges, for regions next to it in the picture)
+    pursuit_margin: float = 0.1  # a new sighting replaces the one pursued only when it scores at least the pursued one's score less this (a look-alike glimpsed on the way does not win over a strong sighting); inf: any sighting replaces it
     inspiration: float = 1.0  # probability that a planning answer follows the exploration advice when the prompt carries it (the IPT "Inspiration"), before the exploitation advice
     default_action: str = one_of("forward", DEFAULT_ACTIONS)  # when no advice is taken: forward (Go Forward if feasible) or random
     mention_attraction: float = 0.8  # attraction of a class the target text mentions ("next to the wall")
@@ -96,6 +97,7 @@ class OfflineLLM(LLM):
         super().__init__(cfg)
         self.vocabulary = CS.CLASSES
         self.inspiration = cfg.inspiration
+        self.pursuit_margin = cfg.pursuit_margin
         self.text = TextRules(cfg)
         self.images = ImageMatcher(cfg)
         self.reader = TextReader(store=cfg.ocr_cache)
@@ -155,7 +157,7 @@ class OfflineLLM(LLM):
         return self.decisions.identify(target_image, view, text, category, candidates, closer)
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
-                 candidates: Sequence[Any]) -> int:
+                 candidates: Sequence[Any]) -> tuple[int, float]:
         return self.decisions.sighting(target_image, view, text, category, candidates)
 
     def landmark(self, view: np.ndarray, text: str, candidates: Sequence[Any]) -> int:

@@ -248,10 +248,10 @@ class Decisions:
         return x0 > 0 and y0 > 0 and x1 < view.shape[1] - 1 and y1 < view.shape[0] - 1
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
-                 candidates: Sequence[Any]) -> int:
-        """Index of the candidate beyond `confirm_distance`, with a range, that looks like the target (score over
-        `sight_threshold`), -1 when none: what a model would fly closer to before confirming. With
-        `far_sighting`, when none has a range, the best one past the depth sensor's clip (`beyond`)."""
+                 candidates: Sequence[Any]) -> tuple[int, float]:
+        """(index, score) of the candidate beyond `confirm_distance`, with a range, that looks like the target
+        (score over `sight_threshold`), (-1, 0.0) when none: what a model would fly closer to before confirming.
+        With `far_sighting`, when none has a range, the best one past the depth sensor's clip (`beyond`)."""
         def judged(i: int) -> bool:  # in confirmation range and not identified: flying to it shows nothing new
             d = self.centre_range(candidates[i])
             return d is not None and d <= self.cfg.confirm_distance
@@ -262,7 +262,10 @@ class Decisions:
                   for i, score in self.scored(target_image, view, text, category, candidates)
                   if score >= self.cfg.sight_threshold and not judged(i)
                   and (candidates[i].offset is not None or (self.cfg.far_sighting and candidates[i].beyond is not None))]
-        return max(scored)[2] if scored else -1
+        if not scored:
+            return -1, 0.0
+        _, score, i = max(scored)
+        return i, float(score)
 
     def landmark(self, view: np.ndarray, text: str, candidates: Sequence[Any]) -> int:
         """Index of a candidate beyond `confirm_distance` whose lettering reads as a neighbour the

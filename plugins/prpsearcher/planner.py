@@ -163,6 +163,7 @@ class PRPPlanner(Planner):
         "last_reward_fraction": "Reward(a*) / the IPT normaliser at the last check",
         "sighted": "world position of the candidate being pursued, or None",
         "sighted_steps": "steps since the pursued candidate was last approached",
+        "sighted_score": "how much the pursued candidate looked like the target when last approached",
         "sighted_misses": "views in a row that showed the pursued place and sighted nothing",
         **TIMINGS,
     }
@@ -183,7 +184,7 @@ class PRPPlanner(Planner):
         memory.goal, memory.goal_steps, memory.goal_flips = None, 0, 0
         memory.goal_stall, memory.goal_nearest = 0, float("inf")
         memory.advice_log = []
-        memory.sighted, memory.sighted_steps, memory.sighted_misses = None, 0, 0
+        memory.sighted, memory.sighted_steps, memory.sighted_misses, memory.sighted_score = None, 0, 0, 1.0
         memory.counters["N_theta"] += 0
 
     # -- uncertainty ------------------------------------------------------------------------
@@ -385,7 +386,14 @@ class PRPPlanner(Planner):
             memory.counters["pursuits_given_up"] += 1
             return None
         return Advice(action_toward(obs.pose, goal, self.task.scene, self._onward(obs, memory, feasible),
-                                    self.cfg.max_depression, self._fov(obs)), 1.0)
+                                    self.cfg.max_depression, self._fov(obs)), memory.sighted_score)
+
+    @staticmethod
+    def _offset(obs: Observation, point: np.ndarray) -> tuple[float, float, float]:
+        """A world point as (ahead, left, up) metres from the UAV: the inverse of `_world`."""
+        d = np.asarray(point, float) - obs.pose.position
+        h = obs.pose.heading()
+        return float(d[0] * h[0] + d[1] * h[1]), float(d[1] * h[0] - d[0] * h[1]), float(d[2])
 
     def _fov(self, obs: Observation) -> Optional[tuple[float, float]]:
         """Half the view's horizontal and vertical angles, in degrees (None without `keep_in_view`)."""
@@ -429,7 +437,8 @@ class PRPPlanner(Planner):
         q = PlanningQuery(self.task.target_text, obs.rgb, tuple(feasible), memory.target_image, self.task.category,
                           exploit, explore, candidates, self.cfg.fallback,
                           self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z, pursuit,
-                          self.cfg.max_depression, tuple(self._onward(obs, memory, feasible)), fov=self._fov(obs))
+                          self.cfg.max_depression, tuple(self._onward(obs, memory, feasible)), fov=self._fov(obs),
+                          pursued=None if pursuit is None else self._offset(obs, memory.sighted))
         answer = self.llm.ask(q, memory.counters)
         if self.cfg.initial_scan and memory.step < 3 and answer.source not in ("identified", "approach", "landmark") \
                 and Action.TURN_LEFT in feasible:
@@ -438,7 +447,7 @@ class PRPPlanner(Planner):
         if self.cfg.pursue and answer.source in ("approach", "landmark") and 0 <= answer.candidate < len(candidates) \
                 and candidates[answer.candidate].aim is not None:
             memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].aim), 0
-            memory.sighted_misses = 0
+            memory.sighted_misses, memory.sighted_score = 0, answer.confidence
         elif judged and answer.source == "pursuit":
             memory.sighted_misses += 1
             if memory.sighted_misses >= self.cfg.pursuit_misses:

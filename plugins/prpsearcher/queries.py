@@ -29,6 +29,7 @@ class PlanAnswer:
     identified: bool = False
     source: str = "model"  # model, exploitation, exploration, default, identified, fallback, approach, landmark, pursuit
     candidate: int = -1  # the candidate the answer flies toward ("approach"), -1 when none
+    confidence: float = 1.0  # how much that candidate looked like the target (offline: its score; a model's answer: 1)
 
 
 @dataclass
@@ -107,10 +108,11 @@ class PlanningQuery(Query):
     step: int = 0
     step_x: float = 10.0  # the scene's horizontal move, metres (offline: to plan an approach)
     step_z: float = 5.0  # the scene's vertical move, metres
-    pursuit: Optional[Advice] = None  # the move toward a candidate sighted at an earlier step, while it is pursued
+    pursuit: Optional[Advice] = None  # the move toward a candidate sighted at an earlier step, while it is pursued (probability: how much it looked like the target)
     max_depression: Optional[float] = 30.0  # degrees below the horizon past which an approach descends first (planner's setting)
     onward: tuple[Action, ...] = ()  # feasible moves that neither undo the last move nor return to a recent pose (empty: all feasible)
     fov: Optional[tuple[float, float]] = None  # (half horizontal, half vertical) degrees of the view: an approach keeps its candidate in view (None: off)
+    pursued: Optional[tuple[float, float, float]] = None  # where the pursued place lies, (ahead, left, up) metres from the UAV
 
     @property
     def actions(self) -> tuple[Action, ...]:
@@ -123,8 +125,8 @@ class PlanningQuery(Query):
         explore = (f"Inspiration: there are places you have not checked yet; {self.exploration.action.value} explores "
                    f"the most unknown space." if self.exploration else "")
         if self.pursuit:
-            explore += (f" You were flying toward a region that looked like the target; {self.pursuit.action.value} "
-                        f"continues toward it.")
+            explore += (f" You were flying toward a region that looked like the target with a probability of "
+                        f"{100 * self.pursuit.probability:.0f}%; {self.pursuit.action.value} continues toward it.")
         cands = "; ".join(c.describe() for c in self.candidates) or "none"
         return {"target_text": self.target_text, "category": self.category or "unknown",
                 "exploitation_advice": exploit, "exploration_advice": explore,
@@ -175,6 +177,13 @@ class PlanningQuery(Query):
             return PlanAnswer(Action.TURN_LEFT, False, "fallback")  # a turn never leaves the cell
         return PlanAnswer(Action.STOP, False, "fallback")
 
+    def _at_pursued(self, aim: Optional[tuple[float, float, float]]) -> bool:
+        """Whether a candidate's point is the pursued place seen again (within 5 m or a fifth of its range)."""
+        if aim is None or self.pursued is None:
+            return False
+        gap = float(np.linalg.norm(np.subtract(aim, self.pursued)))
+        return gap <= max(5.0, 0.2 * float(np.linalg.norm(self.pursued)))
+
     def answer_offline(self, kit: OfflineKit) -> PlanAnswer:
         """The appendix's rule: identified -> Stop; a candidate that looks like the target but is too
         far to confirm -> the move toward it (what a model does with the view); else the pursuit of
@@ -183,7 +192,10 @@ class PlanningQuery(Query):
         ok, _, _ = kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates)
         if ok:
             return PlanAnswer(Action.STOP, True, "identified")
-        seen = kit.sighting(self.target_image, self.view, self.target_text, self.category, self.candidates)
+        seen, score = kit.sighting(self.target_image, self.view, self.target_text, self.category, self.candidates)
+        if seen >= 0 and self.pursuit is not None and not self._at_pursued(self.candidates[seen].aim) \
+                and score < self.pursuit.probability - getattr(kit, "pursuit_margin", float("inf")):
+            seen = -1  # a weaker look-alike elsewhere on the way: keep flying to the stronger sighting
         if seen >= 0 and self.candidates[seen].aim is not None and self.feasible:
             offset = self.candidates[seen].aim
             turns = (Action.TURN_LEFT, Action.TURN_RIGHT)
@@ -202,7 +214,7 @@ class PlanningQuery(Query):
                 if onward not in turns or move in turns:
                     move = onward
             if move is not None:
-                return PlanAnswer(move, False, "approach", seen)
+                return PlanAnswer(move, False, "approach", seen, score)
         if self.pursuit is not None:
             return PlanAnswer(self.pursuit.action, False, "pursuit")
         landmark = getattr(kit, "landmark", None)  # a kit without it (an older or third-party one) reads no names
