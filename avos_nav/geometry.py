@@ -131,3 +131,11 @@ def quantiles(rows: np.ndarray, percents: tuple[float, ...]) -> tuple[np.ndarray
     # np.median is a mean, a sum that starts from +0.0 (so a median of -0.0 is +0.0)
     med = (0.0 + part[:, mid[0]] + part[:, mid[1]]) / 2 if len(mid) == 2 else (0.0 + part[:, mid[0]]) / 1
     return (*lerp, med)
+
+
+def same_place(a: tuple[float, float, float], b: tuple[float, float, float], radius: float = 5.0,
+               share: float = 0.2) -> bool:
+    """Whether two (ahead, left, up) offsets from the UAV are one place seen twice: within `radius`
+    metres or `share` of b's range (a range estimated from afar errs by metres)."""
+    gap = float(np.linalg.norm(np.subtract(a, b)))
+    return gap <= max(radius, share * float(np.linalg.norm(b)))

@@ -22,8 +22,9 @@ class OfflineKit(Protocol):
     - ``relatedness(cls, text, category)``: commonsense relatedness of a class to the target, in [0, 1]
     - ``appearance(target_image, image, box=None, mask=None, text="")``: OpenCV colour + local-feature
       similarity of the target image to an image (region), with the colours `text` names, in [0, 1]
-    - ``identify(target_image, view, text, category, candidates, closer=True)``: (identified, confidence, index);
-      ``closer=False`` says no move brings the agent nearer, so the confirmation range may stretch to the success radius
+    - ``identify(target_image, view, text, category, candidates, closer=True, recalled=None)``: (identified, confidence, index);
+      ``closer=False`` says no move brings the agent nearer, so the confirmation range may stretch to the success radius;
+      ``recalled`` is the (offset, score) of the place last sighted, which a building standing there is confirmed by
     - ``sighting(target_image, view, text, category, candidates)``: (index, score) of the candidate that
       looks like the target at any distance, (-1, 0.0) when none
     - ``pursuit_margin``: a new sighting replaces the one pursued only when it scores at least the pursued one's less this
@@ -48,7 +49,8 @@ class OfflineKit(Protocol):
                    text: str = "") -> float: ...
 
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
-                 candidates: Sequence[Candidate], closer: bool = True) -> tuple[bool, float, int]: ...
+                 candidates: Sequence[Candidate], closer: bool = True,
+                 recalled: Optional[tuple[tuple[float, float, float], float]] = None) -> tuple[bool, float, int]: ...
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Candidate]) -> tuple[int, float]: ...

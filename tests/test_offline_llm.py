@@ -289,6 +289,22 @@ def test_a_strong_sighting_pursued_is_not_dropped_for_a_weaker_one_elsewhere(llm
     assert ask(OfflineLLM(OfflineConfig(pursuit_margin=float("inf"))), 1.0).source == "approach"
 
 
+def test_a_building_sighted_whole_from_afar_is_confirmed_at_its_place_up_close(llm, monkeypatch):
+    view, mask = scene_with((200, 30, 30))
+    # up close a facade scores under identify_threshold: the target image shows the whole building
+    monkeypatch.setattr(llm.decisions, "scored", lambda *a, **k: [(0, 0.55)])
+
+    def identify(label, recalled):
+        cand = Candidate((40, 30, 80, 70), label, 0.9, 12.0, mask, (12.0, 1.0, 0.0))
+        return llm.identify(view, view, "a red building with 4 floors", "building", [cand], recalled=recalled)[0]
+
+    assert not identify("building", None)
+    assert identify("building", ((14.0, -1.0, 1.0), 0.85))  # the place sighted at 0.85, reached
+    assert not identify("building", ((14.0, -1.0, 1.0), llm.cfg.recall_score - 0.05))  # a weak sighting
+    assert not identify("building", ((40.0, 30.0, 0.0), 0.85))  # another place
+    assert not identify("car", ((14.0, -1.0, 1.0), 0.85))  # a near view shows all of a car: it judges
+
+
 def test_a_region_past_the_depth_clip_gets_the_point_on_its_ray_at_the_clip():
     from avos_core.types import Detections, Intrinsics, Observation, Pose
     from avos_nav.queries import candidate_from_detection

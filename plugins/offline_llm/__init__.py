@@ -56,6 +56,8 @@ class OfflineConfig:
     far_shorter_ok: bool = True  # beyond confirm_distance + confirm_slack (as far as identify confirms) a building that looks shorter than its floors is not ruled out (nearer roofs hide its base)
     context_missing: float = 0.7  # factor on a candidate in confirmation range when nothing the text puts beside the target ("beside the lawn") is in view next to it, or its lettering names another than "next to Sunny Hotel"; 1: off
     context_radius: float = 10.0  # metres between a candidate and a neighbour beside it (median points; ranges, for regions next to it in the picture)
+    recall_score: float = 0.8  # a place sighted at this score or more, reached and seen again, is confirmed at recall_threshold
+    recall_threshold: float = 0.45  # confidence that confirms the candidate at a place sighted earlier at recall_score (up close a facade scores lower than the whole building did from afar)
     pursuit_margin: float = 0.1  # a new sighting replaces the one pursued only when it scores at least the pursued one's score less this (a look-alike glimpsed on the way does not win over a strong sighting); inf: any sighting replaces it
     inspiration: float = 1.0  # probability that a planning answer follows the exploration advice when the prompt carries it (the IPT "Inspiration"), before the exploitation advice
     default_action: str = one_of("forward", DEFAULT_ACTIONS)  # when no advice is taken: forward (Go Forward if feasible) or random
@@ -153,8 +155,9 @@ class OfflineLLM(LLM):
         return self.decisions.floors_agreement(text, candidate)
 
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
-                 candidates: Sequence[Any], closer: bool = True) -> tuple[bool, float, int]:
-        return self.decisions.identify(target_image, view, text, category, candidates, closer)
+                 candidates: Sequence[Any], closer: bool = True,
+                 recalled: Optional[tuple[tuple[float, float, float], float]] = None) -> tuple[bool, float, int]:
+        return self.decisions.identify(target_image, view, text, category, candidates, closer, recalled)
 
     def sighting(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
                  candidates: Sequence[Any]) -> tuple[int, float]:

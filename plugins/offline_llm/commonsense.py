@@ -88,6 +88,10 @@ PARTS = {"shop": ("signboard",)}
 # (seen obliquely, an other shop's signboard of the same colour reads as nothing, like the target)
 LETTER_FACES = ("sign", "signboard")
 
+# objects a near view shows only part of (a facade, not the building the target image shows): one
+# sighted whole from afar at `recall_score` and reached is confirmed at `recall_threshold`
+RECALLED = ("building",)
+
 LOOK_ALIKE = (
     ("car", "police car", "jeep", "truck"),
     ("sign", "signboard", "billboard", "poster"),

@@ -12,6 +12,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from avos_core.types import Action
+from avos_nav.geometry import same_place
 from avos_plugins.offline_llm import commonsense as CS
 from avos_plugins.offline_llm.matching import ImageMatcher
 from avos_plugins.offline_llm.ocr import TextReader, name_match, squash
@@ -205,7 +206,8 @@ class Decisions:
         return [(i, out[i]) for i, _ in scored]
 
     def identify(self, target_image: Optional[np.ndarray], view: np.ndarray, text: str, category: Optional[str],
-                 candidates: Sequence[Any], closer: bool = True) -> tuple[bool, float, int]:
+                 candidates: Sequence[Any], closer: bool = True,
+                 recalled: Optional[tuple[tuple[float, float, float], float]] = None) -> tuple[bool, float, int]:
         """Best candidate by appearance x size x distance trust; identified when over the threshold and
         no farther than `confirm_distance` (a look-alike is never confirmed from afar); a target the
         text names needs its name read on it, or `unread_threshold` (with `ocr`)."""
@@ -239,6 +241,10 @@ class Decisions:
                 # a shop's name is on its signboard, just above the front: in view whenever the front
                 # is; a sign's is all there is to it, unless the view's edge cuts part of it off
                 need = float("inf")
+        if recalled is not None and best_i >= 0 and recalled[1] >= self.cfg.recall_score and need < float("inf") \
+                and canonical(candidates[best_i].label) in CS.RECALLED and candidates[best_i].aim is not None \
+                and same_place(candidates[best_i].aim, recalled[0]):
+            need = min(need, self.cfg.recall_threshold)
         return best_ok and best >= need, float(best), best_i
 
     @staticmethod

@@ -164,6 +164,7 @@ class PRPPlanner(Planner):
         "sighted": "world position of the candidate being pursued, or None",
         "sighted_steps": "steps since the pursued candidate was last approached",
         "sighted_score": "how much the pursued candidate looked like the target when last approached",
+        "recalled": "(world point, score) of the last place approached, kept when the pursuit reaches it, dropped when ruled out",
         "sighted_misses": "views in a row that showed the pursued place and sighted nothing",
         **TIMINGS,
     }
@@ -185,6 +186,7 @@ class PRPPlanner(Planner):
         memory.goal_stall, memory.goal_nearest = 0, float("inf")
         memory.advice_log = []
         memory.sighted, memory.sighted_steps, memory.sighted_misses, memory.sighted_score = None, 0, 0, 1.0
+        memory.recalled = None
         memory.counters["N_theta"] += 0
 
     # -- uncertainty ------------------------------------------------------------------------
@@ -438,7 +440,8 @@ class PRPPlanner(Planner):
                           exploit, explore, candidates, self.cfg.fallback,
                           self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z, pursuit,
                           self.cfg.max_depression, tuple(self._onward(obs, memory, feasible)), fov=self._fov(obs),
-                          pursued=None if pursuit is None else self._offset(obs, memory.sighted))
+                          pursued=None if pursuit is None else self._offset(obs, memory.sighted),
+                          recalled=None if memory.recalled is None else (self._offset(obs, memory.recalled[0]), memory.recalled[1]))
         answer = self.llm.ask(q, memory.counters)
         if self.cfg.initial_scan and memory.step < 3 and answer.source not in ("identified", "approach", "landmark") \
                 and Action.TURN_LEFT in feasible:
@@ -448,11 +451,12 @@ class PRPPlanner(Planner):
                 and candidates[answer.candidate].aim is not None:
             memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].aim), 0
             memory.sighted_misses, memory.sighted_score = 0, answer.confidence
+            memory.recalled = (memory.sighted, answer.confidence)
         elif judged and answer.source == "pursuit":
             memory.sighted_misses += 1
             if memory.sighted_misses >= self.cfg.pursuit_misses:
                 # seen again from nearer and no longer like the target: a look-alike from afar
-                memory.sighted, memory.sighted_misses = None, 0
+                memory.sighted, memory.sighted_misses, memory.recalled = None, 0, None
                 memory.counters["pursuits_ruled_out"] += 1
         memory.counters[f"chose_{answer.source}"] += 1
         memory.last = (obs.pose, answer.action)

@@ -9,6 +9,7 @@ import numpy as np
 
 from avos_core.queries import NUMBER, Candidate, ParseError, Query, bool_word, find_action, fraction, json_in, norm_class, strip_fence
 from avos_core.types import Action
+from avos_nav.geometry import same_place
 from avos_nav.motion import action_toward_offset
 from avos_nav.offline import OfflineKit
 
@@ -113,6 +114,7 @@ class PlanningQuery(Query):
     onward: tuple[Action, ...] = ()  # feasible moves that neither undo the last move nor return to a recent pose (empty: all feasible)
     fov: Optional[tuple[float, float]] = None  # (half horizontal, half vertical) degrees of the view: an approach keeps its candidate in view (None: off)
     pursued: Optional[tuple[float, float, float]] = None  # where the pursued place lies, (ahead, left, up) metres from the UAV
+    recalled: Optional[tuple[tuple[float, float, float], float]] = None  # (offset, score) of the last place sighted, reached or not, until ruled out
 
     @property
     def actions(self) -> tuple[Action, ...]:
@@ -177,23 +179,18 @@ class PlanningQuery(Query):
             return PlanAnswer(Action.TURN_LEFT, False, "fallback")  # a turn never leaves the cell
         return PlanAnswer(Action.STOP, False, "fallback")
 
-    def _at_pursued(self, aim: Optional[tuple[float, float, float]]) -> bool:
-        """Whether a candidate's point is the pursued place seen again (within 5 m or a fifth of its range)."""
-        if aim is None or self.pursued is None:
-            return False
-        gap = float(np.linalg.norm(np.subtract(aim, self.pursued)))
-        return gap <= max(5.0, 0.2 * float(np.linalg.norm(self.pursued)))
-
     def answer_offline(self, kit: OfflineKit) -> PlanAnswer:
         """The appendix's rule: identified -> Stop; a candidate that looks like the target but is too
         far to confirm -> the move toward it (what a model does with the view); else the pursuit of
         one sighted earlier; else the exploitation advice with probability equal to its
         attraction, else the exploration advice when given, else the default."""
-        ok, _, _ = kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates)
+        ok, _, _ = kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates,
+                                recalled=self.recalled)
         if ok:
             return PlanAnswer(Action.STOP, True, "identified")
         seen, score = kit.sighting(self.target_image, self.view, self.target_text, self.category, self.candidates)
-        if seen >= 0 and self.pursuit is not None and not self._at_pursued(self.candidates[seen].aim) \
+        aim = self.candidates[seen].aim if seen >= 0 else None
+        if aim is not None and self.pursuit is not None and not (self.pursued and same_place(aim, self.pursued)) \
                 and score < self.pursuit.probability - getattr(kit, "pursuit_margin", float("inf")):
             seen = -1  # a weaker look-alike elsewhere on the way: keep flying to the stronger sighting
         if seen >= 0 and self.candidates[seen].aim is not None and self.feasible:
@@ -203,7 +200,8 @@ class PlanningQuery(Query):
             move = action_toward_offset(offset, list(self.feasible), self.step_x, self.step_z, self.max_depression, self.fov)
             if move in turns and abs(offset[1]) < offset[0]:
                 # in front, and no move gets nearer: turning away would lose it, so judge it from here
-                if kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates, closer=False)[0]:
+                if kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates, closer=False,
+                                recalled=self.recalled)[0]:
                     return PlanAnswer(Action.STOP, True, "identified")
                 move = None  # a turn would only swing back at the next step: search on instead
             elif self.onward:
