@@ -280,7 +280,7 @@ def test_a_strong_sighting_pursued_is_not_dropped_for_a_weaker_one_elsewhere(llm
 
     def ask(llm, probability, at=pursued):
         return llm.ask(PlanningQuery("a red car", red, feasible, target, "vehicle", None, None, [cand], "stop", "t", 0,
-                                     pursuit=Advice(Action.GO_LEFT, probability), pursued=at), Counter())
+                                     pursuit=Advice(Action.GO_LEFT, probability), recalled=(at, probability)), Counter())
 
     a = ask(llm, score)
     assert (a.source, a.candidate, a.action, a.confidence) == ("approach", 0, Action.GO_FORWARD, score)

@@ -163,8 +163,7 @@ class PRPPlanner(Planner):
         "last_reward_fraction": "Reward(a*) / the IPT normaliser at the last check",
         "sighted": "world position of the candidate being pursued, or None",
         "sighted_steps": "steps since the pursued candidate was last approached",
-        "sighted_score": "how much the pursued candidate looked like the target when last approached",
-        "recalled": "(world point, score) of the last place approached, kept when the pursuit reaches it, dropped when ruled out",
+        "recalled": "(world point, score) of the last place approached: the pursued one, kept when the pursuit reaches it, dropped when ruled out",
         "sighted_misses": "views in a row that showed the pursued place and sighted nothing",
         **TIMINGS,
     }
@@ -185,8 +184,7 @@ class PRPPlanner(Planner):
         memory.goal, memory.goal_steps, memory.goal_flips = None, 0, 0
         memory.goal_stall, memory.goal_nearest = 0, float("inf")
         memory.advice_log = []
-        memory.sighted, memory.sighted_steps, memory.sighted_misses, memory.sighted_score = None, 0, 0, 1.0
-        memory.recalled = None
+        memory.sighted, memory.sighted_steps, memory.sighted_misses, memory.recalled = None, 0, 0, None
         memory.counters["N_theta"] += 0
 
     # -- uncertainty ------------------------------------------------------------------------
@@ -388,7 +386,7 @@ class PRPPlanner(Planner):
             memory.counters["pursuits_given_up"] += 1
             return None
         return Advice(action_toward(obs.pose, goal, self.task.scene, self._onward(obs, memory, feasible),
-                                    self.cfg.max_depression, self._fov(obs)), memory.sighted_score)
+                                    self.cfg.max_depression, self._fov(obs)), memory.recalled[1])
 
     @staticmethod
     def _offset(obs: Observation, point: np.ndarray) -> tuple[float, float, float]:
@@ -440,7 +438,6 @@ class PRPPlanner(Planner):
                           exploit, explore, candidates, self.cfg.fallback,
                           self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z, pursuit,
                           self.cfg.max_depression, tuple(self._onward(obs, memory, feasible)), fov=self._fov(obs),
-                          pursued=None if pursuit is None else self._offset(obs, memory.sighted),
                           recalled=None if memory.recalled is None else (self._offset(obs, memory.recalled[0]), memory.recalled[1]))
         answer = self.llm.ask(q, memory.counters)
         if self.cfg.initial_scan and memory.step < 3 and answer.source not in ("identified", "approach", "landmark") \
@@ -450,8 +447,7 @@ class PRPPlanner(Planner):
         if self.cfg.pursue and answer.source in ("approach", "landmark") and 0 <= answer.candidate < len(candidates) \
                 and candidates[answer.candidate].aim is not None:
             memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].aim), 0
-            memory.sighted_misses, memory.sighted_score = 0, answer.confidence
-            memory.recalled = (memory.sighted, answer.confidence)
+            memory.sighted_misses, memory.recalled = 0, (memory.sighted, answer.confidence)
         elif judged and answer.source == "pursuit":
             memory.sighted_misses += 1
             if memory.sighted_misses >= self.cfg.pursuit_misses:

@@ -30,7 +30,7 @@ class PlanAnswer:
     identified: bool = False
     source: str = "model"  # model, exploitation, exploration, default, identified, fallback, approach, landmark, pursuit
     candidate: int = -1  # the candidate the answer flies toward ("approach"), -1 when none
-    confidence: float = 1.0  # how much that candidate looked like the target (offline: its score; a model's answer: 1)
+    confidence: float = 1.0  # how much that candidate looked like the target (offline: its score, 0 for a landmark; a model's answer: 1)
 
 
 @dataclass
@@ -109,12 +109,11 @@ class PlanningQuery(Query):
     step: int = 0
     step_x: float = 10.0  # the scene's horizontal move, metres (offline: to plan an approach)
     step_z: float = 5.0  # the scene's vertical move, metres
-    pursuit: Optional[Advice] = None  # the move toward a candidate sighted at an earlier step, while it is pursued (probability: how much it looked like the target)
+    pursuit: Optional[Advice] = None  # the move toward a candidate sighted at an earlier step, while it is pursued (probability: its score, `recalled`'s)
     max_depression: Optional[float] = 30.0  # degrees below the horizon past which an approach descends first (planner's setting)
     onward: tuple[Action, ...] = ()  # feasible moves that neither undo the last move nor return to a recent pose (empty: all feasible)
     fov: Optional[tuple[float, float]] = None  # (half horizontal, half vertical) degrees of the view: an approach keeps its candidate in view (None: off)
-    pursued: Optional[tuple[float, float, float]] = None  # where the pursued place lies, (ahead, left, up) metres from the UAV
-    recalled: Optional[tuple[tuple[float, float, float], float]] = None  # (offset, score) of the last place sighted, reached or not, until ruled out
+    recalled: Optional[tuple[tuple[float, float, float], float]] = None  # the place last flown to as a sighting, (ahead, left, up) metres from the UAV, and its score: the pursued one while `pursuit` is given, kept when reached, dropped when ruled out
 
     @property
     def actions(self) -> tuple[Action, ...]:
@@ -190,8 +189,9 @@ class PlanningQuery(Query):
             return PlanAnswer(Action.STOP, True, "identified")
         seen, score = kit.sighting(self.target_image, self.view, self.target_text, self.category, self.candidates)
         aim = self.candidates[seen].aim if seen >= 0 else None
-        if aim is not None and self.pursuit is not None and not (self.pursued and same_place(aim, self.pursued)) \
-                and score < self.pursuit.probability - getattr(kit, "pursuit_margin", float("inf")):
+        if aim is not None and self.pursuit is not None and self.recalled is not None \
+                and not same_place(aim, self.recalled[0]) \
+                and score < self.recalled[1] - getattr(kit, "pursuit_margin", float("inf")):
             seen = -1  # a weaker look-alike elsewhere on the way: keep flying to the stronger sighting
         if seen >= 0 and self.candidates[seen].aim is not None and self.feasible:
             offset = self.candidates[seen].aim
@@ -222,7 +222,7 @@ class PlanningQuery(Query):
             move = action_toward_offset(self.candidates[mark].offset, list(self.onward or self.feasible), self.step_x,
                                         self.step_z, self.max_depression)
             if move not in (Action.TURN_LEFT, Action.TURN_RIGHT):
-                return PlanAnswer(move, False, "landmark", mark)
+                return PlanAnswer(move, False, "landmark", mark, 0.0)  # a neighbour, not the target
         rng = kit.rng(self.kind, self.task_id, self.step)
         inspiration = getattr(kit, "inspiration", 0.0)
         # the paper: exploration advice in the prompt "reminds the agent to shift its focus toward
