@@ -9,7 +9,7 @@ import numpy as np
 
 from avos_core.config import InvalidConfig, one_of
 from avos_core.errors import AvosError
-from avos_nav.geometry import segment_blocked
+from avos_nav.geometry import level_frame, segment_blocked
 from avos_core.interfaces import Memory, Planner
 from avos_nav.maps import VoxelGrid, render_depth, visible_in_depth, visible_in_observation
 from avos_nav.motion import INVERSE, action_toward, in_bounds_moves, pose_key, predict
@@ -388,13 +388,6 @@ class PRPPlanner(Planner):
         return Advice(action_toward(obs.pose, goal, self.task.scene, self._onward(obs, memory, feasible),
                                     self.cfg.max_depression, self._fov(obs)), memory.recalled[1])
 
-    @staticmethod
-    def _offset(obs: Observation, point: np.ndarray) -> tuple[float, float, float]:
-        """A world point as (ahead, left, up) metres from the UAV: the inverse of `_world`."""
-        d = np.asarray(point, float) - obs.pose.position
-        h = obs.pose.heading()
-        return float(d[0] * h[0] + d[1] * h[1]), float(d[1] * h[0] - d[0] * h[1]), float(d[2])
-
     def _fov(self, obs: Observation) -> Optional[tuple[float, float]]:
         """Half the view's horizontal and vertical angles, in degrees (None without `keep_in_view`)."""
         if not self.cfg.keep_in_view:
@@ -438,7 +431,9 @@ class PRPPlanner(Planner):
                           exploit, explore, candidates, self.cfg.fallback,
                           self.task.id, memory.step, self.task.scene.step_x, self.task.scene.step_z, pursuit,
                           self.cfg.max_depression, tuple(self._onward(obs, memory, feasible)), fov=self._fov(obs),
-                          recalled=None if memory.recalled is None else (self._offset(obs, memory.recalled[0]), memory.recalled[1]))
+                          recalled=None if memory.recalled is None else
+                          (tuple(float(v) for v in level_frame(memory.recalled[0] - obs.pose.position, obs.pose)),
+                           memory.recalled[1]))
         answer = self.llm.ask(q, memory.counters)
         if self.cfg.initial_scan and memory.step < 3 and answer.source not in ("identified", "approach", "landmark") \
                 and Action.TURN_LEFT in feasible:
