@@ -221,3 +221,65 @@ def test_a_far_goal_is_kept_while_the_uav_gets_nearer_and_dropped_once_it_stalls
         planner._exploitation(SimpleNamespace(pose=pose), memory, feasible)
         held += 1
     assert memory.counters["goals_abandoned"] == 1 and held == cfg.goal_patience + 1, held
+
+
+def _pursuing_planner(**cfg):
+    from types import SimpleNamespace
+
+    from avos_core.types import Intrinsics
+    from avos_plugins.citysim.scenes import scene_info
+    from avos_plugins.prpsearcher.planner import PlannerConfig, PRPPlanner
+
+    planner = PRPPlanner(PlannerConfig(**cfg), llm=object())
+    planner.task = SimpleNamespace(scene=scene_info("1"))
+    memory = SimpleNamespace(sighted=None, sighted_steps=0, sighted_misses=0, recalled=None, sightings=[], last=None,
+                             trajectory=[], counters=Counter())
+    obs = lambda pose: SimpleNamespace(pose=pose, intrinsics=Intrinsics())  # noqa: E731
+    return planner, memory, obs
+
+
+def test_a_place_reached_beside_or_below_the_camera_is_faced_before_the_view_judges_it():
+    """Within `reach_radius` of the pursued place the pursuit ends only once the place is in view:
+    a place beside the UAV is turned to, one below the level camera's lower edge descended to;
+    with `face_reached` false (the code before) the pursuit ends there unseen."""
+    planner, memory, obs = _pursuing_planner()
+    moves = [Action.GO_FORWARD, Action.GO_LEFT, Action.GO_RIGHT, Action.GO_DOWN, Action.TURN_LEFT, Action.TURN_RIGHT]
+    beside = np.array([0.0, 10.0, 6.0])  # 10 m to the left of a UAV at the origin facing +x
+    memory.sighted, memory.recalled = beside, (beside, 0.8)
+    advice = planner._pursuit(obs(Pose(0.0, 0.0, 6.0, 0.0)), memory, moves)
+    assert advice is not None and advice.action is Action.TURN_LEFT and memory.counters["pursuits_faced"] == 1
+    below = np.array([3.0, 0.0, 1.0])  # 3 m ahead and 10 m down: under the view's lower edge
+    memory.sighted, memory.recalled, memory.sighted_steps = below, (below, 0.8), 0
+    advice = planner._pursuit(obs(Pose(0.0, 0.0, 11.0, 0.0)), memory, moves)
+    assert advice is not None and advice.action is Action.GO_DOWN
+    ahead = np.array([8.0, 0.0, 6.0])  # in plain view: the view judges it, the pursuit ends
+    memory.sighted, memory.recalled, memory.sighted_steps = ahead, (ahead, 0.8), 0
+    assert planner._pursuit(obs(Pose(0.0, 0.0, 6.0, 0.0)), memory, moves) is None
+    assert memory.sighted is None and memory.counters["pursuits_reached"] == 1
+    planner, memory, obs = _pursuing_planner(face_reached=False)
+    memory.sighted, memory.recalled = beside, (beside, 0.8)
+    assert planner._pursuit(obs(Pose(0.0, 0.0, 6.0, 0.0)), memory, moves) is None and memory.sighted is None
+
+
+def test_when_a_pursuit_ends_unconfirmed_the_best_place_not_yet_looked_at_is_pursued_next():
+    """Every approached place is remembered with its best score; when the pursuit ends (here ruled
+    out by reach), the strongest sighting at `resume_score` or more that no view has shown from
+    within `reach_radius` is pursued, weaker ones and looked-at ones never; 1.01 turns it off."""
+    planner, memory, obs = _pursuing_planner()
+    here = Pose(0.0, 0.0, 6.0, 0.0)
+    far_good, far_weak, near = np.array([80.0, 40.0, 2.0]), np.array([-60.0, 0.0, 2.0]), np.array([8.0, 0.0, 6.0])
+    for point, score in ((far_weak, 0.55), (far_good, 0.82), (near, 0.7)):
+        planner._remember(memory, point, score, here)
+    planner._remember(memory, far_good + 1.0, 0.6, here)  # the same place sighted again: one entry, its best score
+    assert len(memory.sightings) == 3 and max(sg[1] for sg in memory.sightings) == 0.82
+    memory.sighted, memory.recalled = near, (near, 0.7)
+    assert planner._pursuit(obs(here), memory, [Action.GO_FORWARD]) is None  # reached and in view
+    moves = [Action.GO_FORWARD, Action.GO_LEFT, Action.TURN_LEFT, Action.TURN_RIGHT]
+    advice = planner._pursuit(obs(here), memory, moves)
+    assert advice is not None and memory.counters["pursuits_resumed"] == 1
+    assert np.allclose(memory.sighted, far_good + 1.0) and memory.recalled[1] == 0.82
+    planner._end_pursuit(memory, here)  # ruled out: the weak one (0.55 < resume_score) is not taken up
+    assert planner._pursuit(obs(here), memory, moves) is None and memory.counters["pursuits_resumed"] == 1
+    planner, memory, obs = _pursuing_planner(resume_score=1.01)
+    planner._remember(memory, far_good, 0.82, here)
+    assert planner._pursuit(obs(here), memory, moves) is None
