@@ -376,7 +376,8 @@ class PRPPlanner(Planner):
 
     def _pursuit(self, obs: Observation, memory: Memory, feasible: list[Action]) -> Optional[Advice]:
         """The move toward the place sighted earlier, until the UAV is within `reach_radius` of it
-        (what is there is then judged from the view) or after `pursuit_patience` steps."""
+        and (`face_reached`) has it in view, when the view judges what is there, or after
+        `pursuit_patience` steps; with none under way, the best open sighting (`resume_score`)."""
         fov = self._fov(obs)
         for sg in memory.sightings:  # a place in view from near by has been looked at, pursued or not
             if not sg[2] and fov is not None and float(np.linalg.norm(sg[0] - obs.pose.position)) <= self.cfg.reach_radius \
@@ -401,7 +402,7 @@ class PRPPlanner(Planner):
             memory.counters["pursuits_reached"] += 1
             return None
         return Advice(action_toward(obs.pose, goal, self.task.scene, self._onward(obs, memory, feasible),
-                                    self.cfg.max_depression, self._fov(obs)), memory.recalled[1])
+                                    self.cfg.max_depression, fov), memory.recalled[1])
 
     def _face(self, obs: Observation, goal: np.ndarray, moves: list[Action]) -> Optional[Action]:
         """The turn (or descent) that brings a near place into view, None when it is in view or none does:
