@@ -9,13 +9,13 @@ import numpy as np
 
 from avos_core.config import InvalidConfig, one_of
 from avos_core.errors import AvosError
-from avos_nav.geometry import level_frame, same_place, segment_blocked
+from avos_nav.geometry import level_frame, segment_blocked
 from avos_core.interfaces import Memory, Planner
 from avos_nav.maps import VoxelGrid, render_depth, visible_in_depth, visible_in_observation
-from avos_nav.motion import INVERSE, action_toward, in_bounds_moves, in_view, pose_key, predict
+from avos_nav.motion import INVERSE, action_toward, in_bounds_moves, pose_key, predict
 from avos_plugins.prpsearcher.queries import FALLBACKS, Advice, PlanAnswer, PlanningQuery
 from avos_plugins.prpsearcher.uncertainty import ATTENUATIONS, UncertaintyMap
-from avos_core.types import Action, Decision, Observation, Pose, TaskView, normalize_yaw
+from avos_core.types import Action, Decision, Observation, Pose, TaskView
 
 from avos_plugins.prpsearcher import dumps
 
@@ -55,8 +55,6 @@ class PlannerConfig:
     keep_in_view: bool = True  # approach and pursuit prefer moves that keep the place in view (flying over or past it loses it)
     pursuit_misses: int = 2  # views in a row that show the pursued place and sight nothing there rule it out (0: never)
     miss_margin: float = 3.0  # metres the pursued place may lie behind the depth measured at its pixel and still count as in view
-    resume_score: float = 0.6  # when a pursuit ends unconfirmed, the best other place sighted at this score or more and not yet looked at from near by is pursued next (1.01: off)
-    face_reached: bool = True  # a pursued place reached but out of view (beside or below the camera) is turned or descended to before the view judges it
 
     def validate(self) -> None:
         if self.theta < 0:
@@ -167,7 +165,6 @@ class PRPPlanner(Planner):
         "sighted_steps": "steps since the pursued candidate was last approached",
         "recalled": "(world point, score) of the last place approached: the pursued one, kept when the pursuit reaches it, dropped when ruled out",
         "sighted_misses": "views in a row that showed the pursued place and sighted nothing",
-        "sightings": "every place an answer approached: [world point, best score, looked at from near by]",
         **TIMINGS,
     }
 
@@ -188,7 +185,6 @@ class PRPPlanner(Planner):
         memory.goal_stall, memory.goal_nearest = 0, float("inf")
         memory.advice_log = []
         memory.sighted, memory.sighted_steps, memory.sighted_misses, memory.recalled = None, 0, 0, None
-        memory.sightings = []
         memory.counters["N_theta"] += 0
 
     # -- uncertainty ------------------------------------------------------------------------
@@ -376,77 +372,21 @@ class PRPPlanner(Planner):
 
     def _pursuit(self, obs: Observation, memory: Memory, feasible: list[Action]) -> Optional[Advice]:
         """The move toward the place sighted earlier, until the UAV is within `reach_radius` of it
-        and (`face_reached`) has it in view, when the view judges what is there, or after
-        `pursuit_patience` steps; with none under way, the best open sighting (`resume_score`)."""
-        fov = self._fov(obs)
-        for sg in memory.sightings:  # a place in view from near by has been looked at, pursued or not
-            if not sg[2] and fov is not None and float(np.linalg.norm(sg[0] - obs.pose.position)) <= self.cfg.reach_radius \
-                    and in_view(obs.pose, sg[0], fov):
-                sg[2] = True
-        if memory.sighted is None:
-            self._resume(memory)
+        (what is there is then judged from the view) or after `pursuit_patience` steps."""
         goal = memory.sighted
         if goal is None:
             return None
         memory.sighted_steps += 1
-        if memory.sighted_steps > self.cfg.pursuit_patience:
-            self._end_pursuit(memory, obs.pose)
-            memory.counters["pursuits_given_up"] += 1
-            return None
         if float(np.linalg.norm(goal - obs.pose.position)) <= self.cfg.reach_radius:
-            face = self._face(obs, goal, self._onward(obs, memory, feasible)) if self.cfg.face_reached else None
-            if face is not None:
-                memory.counters["pursuits_faced"] += 1
-                return Advice(face, memory.recalled[1])
-            self._end_pursuit(memory, obs.pose)
+            memory.sighted = None
             memory.counters["pursuits_reached"] += 1
             return None
-        return Advice(action_toward(obs.pose, goal, self.task.scene, self._onward(obs, memory, feasible),
-                                    self.cfg.max_depression, fov), memory.recalled[1])
-
-    def _face(self, obs: Observation, goal: np.ndarray, moves: list[Action]) -> Optional[Action]:
-        """The turn (or descent) that brings a near place into view, None when it is in view or none does:
-        flown to from afar, it ends up beside the UAV or below the level camera's lower edge."""
-        fov = self._fov(obs)
-        if fov is None or in_view(obs.pose, goal, fov):
+        if memory.sighted_steps > self.cfg.pursuit_patience:
+            memory.sighted = None
+            memory.counters["pursuits_given_up"] += 1
             return None
-        delta = goal - obs.pose.position
-        bearing = normalize_yaw(float(np.degrees(np.arctan2(delta[1], delta[0]))) - obs.pose.yaw)
-        # a turn only when it brings the place nearer the middle (at 45 degrees either turn leaves it at 45)
-        if abs(bearing) > fov[0] - 5.0 and abs(abs(bearing) - 90.0) < abs(bearing) - 5.0:
-            turn = Action.TURN_LEFT if bearing > 0 else Action.TURN_RIGHT
-            if turn in moves:
-                return turn
-        if delta[2] < -0.5 * self.task.scene.step_z and Action.GO_DOWN in moves:
-            return Action.GO_DOWN
-        return None
-
-    def _remember(self, memory: Memory, point: np.ndarray, score: float, pose: Pose) -> None:
-        """Adds an approached place to `memory.sightings`, or raises the score of the one it repeats."""
-        for sg in memory.sightings:
-            if same_place(tuple(point - pose.position), tuple(sg[0] - pose.position)):
-                sg[0], sg[1] = point, max(sg[1], float(score))
-                return
-        memory.sightings.append([point, float(score), False])
-
-    @staticmethod
-    def _end_pursuit(memory: Memory, pose: Pose) -> None:
-        """The pursuit ends; the place it flew to (and any sighting of the same place) is not resumed."""
-        goal = memory.sighted
-        memory.sighted = None
-        for sg in memory.sightings:
-            if same_place(tuple(sg[0] - pose.position), tuple(goal - pose.position)):
-                sg[2] = True
-
-    def _resume(self, memory: Memory) -> None:
-        """The best place sighted earlier and never looked at from near by becomes the pursued one."""
-        open_ = [sg for sg in memory.sightings if not sg[2] and sg[1] >= self.cfg.resume_score]
-        if not open_:
-            return
-        sg = max(open_, key=lambda g: g[1])
-        memory.sighted, memory.sighted_steps, memory.sighted_misses = sg[0], 0, 0
-        memory.recalled = (sg[0], sg[1])
-        memory.counters["pursuits_resumed"] += 1
+        return Advice(action_toward(obs.pose, goal, self.task.scene, self._onward(obs, memory, feasible),
+                                    self.cfg.max_depression, self._fov(obs)), memory.recalled[1])
 
     def _fov(self, obs: Observation) -> Optional[tuple[float, float]]:
         """Half the view's horizontal and vertical angles, in degrees (None without `keep_in_view`)."""
@@ -503,13 +443,11 @@ class PRPPlanner(Planner):
                 and candidates[answer.candidate].aim is not None:
             memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].aim), 0
             memory.sighted_misses, memory.recalled = 0, (memory.sighted, answer.confidence)
-            self._remember(memory, memory.sighted, answer.confidence, obs.pose)
         elif judged and answer.source == "pursuit":
             memory.sighted_misses += 1
             if memory.sighted_misses >= self.cfg.pursuit_misses:
                 # seen again from nearer and no longer like the target: a look-alike from afar
-                self._end_pursuit(memory, obs.pose)
-                memory.sighted_misses, memory.recalled = 0, None
+                memory.sighted, memory.sighted_misses, memory.recalled = None, 0, None
                 memory.counters["pursuits_ruled_out"] += 1
         memory.counters[f"chose_{answer.source}"] += 1
         memory.last = (obs.pose, answer.action)
