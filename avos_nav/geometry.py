@@ -66,6 +66,15 @@ def level_frame(world: np.ndarray, pose: Pose) -> tuple[np.ndarray, np.ndarray, 
     return world[..., 0] * h[0] + world[..., 1] * h[1], -world[..., 0] * h[1] + world[..., 1] * h[0], world[..., 2]
 
 
+def from_level_frame(ahead: np.ndarray, left: np.ndarray, up: np.ndarray, pose: Pose) -> np.ndarray:
+    """World points (..., 3) at (ahead, left, up) metres from `pose` in the level body frame: the
+    inverse of `level_frame` plus the position."""
+    h = pose.heading()
+    p = pose.position
+    ahead, left, up = np.asarray(ahead, float), np.asarray(left, float), np.asarray(up, float)
+    return np.stack([p[0] + ahead * h[0] - left * h[1], p[1] + ahead * h[1] + left * h[0], p[2] + up], axis=-1)
+
+
 def ray_offset(u: float, v: float, intr: Intrinsics, pose: Pose, rng: float) -> tuple[float, float, float]:
     """(ahead, left, up) metres, level body frame, of the point `rng` metres along the ray through
     pixel (u, v): where a region past the depth sensor's clip lies, at the least."""

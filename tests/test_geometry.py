@@ -79,3 +79,19 @@ def test_quantiles_equal_numpy_bit_for_bit(kind):
             want = np.percentile(rows, percents, axis=1)
             assert all(g.tobytes() == w.tobytes() for g, w in zip(got, want)), (n, percents)
             assert med.tobytes() == np.median(rows, axis=1).tobytes(), n
+
+
+def test_from_level_frame_inverts_level_frame_at_any_heading():
+    """(ahead, left, up) from a pose and back: the planner's pursued place and STMR's egocentric
+    grid both come from `from_level_frame`; ahead is the heading, left is 90 degrees to its left."""
+    from avos_nav.geometry import from_level_frame, level_frame
+
+    rng = np.random.default_rng(3)
+    for yaw in (0.0, 90.0, -90.0, 180.0, 37.0):
+        pose = Pose(3.0, -7.0, 11.0, yaw)
+        off = rng.uniform(-30, 30, (5, 3))
+        world = from_level_frame(off[:, 0], off[:, 1], off[:, 2], pose)
+        assert world.shape == (5, 3)
+        assert np.allclose(np.stack(level_frame(world - pose.position, pose), axis=-1), off)
+    ahead_left = from_level_frame(10.0, 2.0, -1.0, Pose(0.0, 0.0, 5.0, 90.0))  # facing +y: left is -x
+    assert np.allclose(ahead_left, [-2.0, 10.0, 4.0])

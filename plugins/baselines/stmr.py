@@ -11,6 +11,7 @@ import numpy as np
 from avos_plugins.baselines.queries import MatrixActionQuery
 from avos_core.config import InvalidConfig
 from avos_core.interfaces import Memory
+from avos_nav.geometry import from_level_frame
 from avos_nav.motion import pose_key, predict
 from avos_core.types import Action, Observation, Pose
 
@@ -79,8 +80,7 @@ class STMRPlanner(BaselinePlanner):
         r, c = np.mgrid[0:n, 0:n]
         fwd = (n / 2.0 - r - 0.5) * cell
         left = (n / 2.0 - c - 0.5) * cell
-        h, lft = obs.pose.heading(), np.array([-obs.pose.heading()[1], obs.pose.heading()[0], 0.0])
-        pts = obs.pose.position + fwd[..., None] * h + left[..., None] * lft
+        pts = from_level_frame(fwd, left, np.zeros_like(fwd), obs.pose)
         flat, ok = m.index(pts.reshape(-1, 3))
         ijk = np.stack(np.unravel_index(flat, m.shape), axis=1)
         lab = np.where(ok, top[ijk[:, 0], ijk[:, 1]], -1)

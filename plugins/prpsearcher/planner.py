@@ -9,7 +9,7 @@ import numpy as np
 
 from avos_core.config import InvalidConfig, one_of
 from avos_core.errors import AvosError
-from avos_nav.geometry import level_frame, segment_blocked
+from avos_nav.geometry import from_level_frame, level_frame, segment_blocked
 from avos_core.interfaces import Memory, Planner
 from avos_nav.maps import VoxelGrid, render_depth, visible_in_depth, visible_in_observation
 from avos_nav.motion import INVERSE, action_toward, in_bounds_moves, pose_key, predict
@@ -362,14 +362,6 @@ class PRPPlanner(Planner):
         return Advice(advice, float(top))
 
     # -- pursuit of a sighted candidate ---------------------------------------------------------
-    @staticmethod
-    def _world(obs: Observation, offset) -> np.ndarray:
-        """A candidate's (ahead, left, up) offset in the world frame."""
-        a, l, u = offset
-        h = obs.pose.heading()
-        p = obs.pose.position
-        return np.array([p[0] + a * h[0] - l * h[1], p[1] + a * h[1] + l * h[0], p[2] + u])
-
     def _pursuit(self, obs: Observation, memory: Memory, feasible: list[Action]) -> Optional[Advice]:
         """The move toward the place sighted earlier, until the UAV is within `reach_radius` of it
         (what is there is then judged from the view) or after `pursuit_patience` steps."""
@@ -441,7 +433,7 @@ class PRPPlanner(Planner):
             answer = PlanAnswer(Action.TURN_LEFT, False, "scan")
         if self.cfg.pursue and answer.source in ("approach", "landmark") and 0 <= answer.candidate < len(candidates) \
                 and candidates[answer.candidate].aim is not None:
-            memory.sighted, memory.sighted_steps = self._world(obs, candidates[answer.candidate].aim), 0
+            memory.sighted, memory.sighted_steps = from_level_frame(*candidates[answer.candidate].aim, obs.pose), 0
             memory.sighted_misses, memory.recalled = 0, (memory.sighted, answer.confidence)
         elif judged and answer.source == "pursuit":
             memory.sighted_misses += 1
