@@ -4,10 +4,11 @@
 at, with the same camera (OpenCV frame, pinhole, pixel centres), the same textures sampled the
 same way (per-triangle affine map into the atlas, power-of-two tiles wrapped with bit masks,
 nearest texel), the same fixed-point sun shading, haze table, sky gradient and analytic ground
-plane. One draw writes four render targets at once: RGB (RGBA8UI), planar depth (R32F), instance
-and class ids (R32I each, exact per pixel). The depth test runs on a linear float32 depth buffer
-(gl_FragDepth = camera z / 2^16), so which surface wins a pixel does not depend on a near/far
-ratio, and the planar depth written next to it is the same camera z, exactly.
+plane. One draw writes two render targets at once: RGB (RGBA8UI) and the packed instance and class
+ids (R32I, exact per pixel); a full-screen pass then fills the pixels no triangle covered (sky,
+the open field). The depth test runs on a 32-bit float depth buffer holding NEAR / z (reversed
+depth, no far plane), so which surface wins a pixel does not depend on a near/far ratio; the
+planar depth image is that buffer linearised.
 
 On a machine without a GPU Mesa's llvmpipe rasterises on the CPU. All GL work of a process runs
 on one thread that owns the context (EGL contexts are current on one thread at a time); callers
