@@ -221,3 +221,42 @@ def test_a_far_goal_is_kept_while_the_uav_gets_nearer_and_dropped_once_it_stalls
         planner._exploitation(SimpleNamespace(pose=pose), memory, feasible)
         held += 1
     assert memory.counters["goals_abandoned"] == 1 and held == cfg.goal_patience + 1, held
+
+
+def test_an_answer_swinging_between_two_poses_is_replaced_on_the_third_return():
+    """Whatever the answer's source, a move to a pose flown to `loop_visits` times in the last
+    `revisit_window` steps is replaced by the most exploring of the other moves (exploration off:
+    Go Forward); a move to a pose seen once, or `loop_visits=0`, keeps the answer."""
+    from types import SimpleNamespace
+
+    from avos_nav.motion import predict
+    from avos_plugins.citysim.scenes import scene_info
+    from avos_plugins.prpsearcher.planner import PlannerConfig, PRPPlanner
+    from avos_plugins.prpsearcher.queries import PlanAnswer
+
+    scene = scene_info("1")
+    a = Pose(0.0, 30.0, 6.0, -90.0)
+    b = predict(a, Action.GO_RIGHT, scene)
+    assert predict(b, Action.GO_LEFT, scene).position.tolist() == a.position.tolist()
+    feasible = [Action.GO_FORWARD, Action.GO_LEFT, Action.GO_RIGHT, Action.TURN_LEFT]
+
+    def answer(cfg, trajectory, explored=None):
+        planner = PRPPlanner(cfg, llm=object())
+        planner.task = SimpleNamespace(scene=scene)
+        offered = []
+        if explored is not None:
+            planner._most_exploring = lambda obs, memory, moves: (offered.extend(moves) or explored, 0.5)
+        memory = SimpleNamespace(trajectory=trajectory, counters=Counter())
+        out = planner._unloop(SimpleNamespace(pose=a), memory, feasible, PlanAnswer(Action.GO_RIGHT, False, "approach"))
+        return out, memory.counters["loops_broken"], offered
+
+    out, broken, _ = answer(PlannerConfig(use_exploration=False), [a, b, a])  # b flown to once
+    assert (out.action, out.source, broken) == (Action.GO_RIGHT, "approach", 0)
+    out, broken, _ = answer(PlannerConfig(use_exploration=False), [a, b, a, b, a])
+    assert (out.action, out.source, broken) == (Action.GO_FORWARD, "unloop", 1)
+    out, broken, offered = answer(PlannerConfig(), [a, b, a, b, a], explored=Action.TURN_LEFT)
+    assert (out.action, out.source) == (Action.TURN_LEFT, "unloop") and Action.GO_RIGHT not in offered
+    out, broken, _ = answer(PlannerConfig(use_exploration=False, loop_visits=0), [a, b, a, b, a])
+    assert out.action is Action.GO_RIGHT and broken == 0
+    out, broken, _ = answer(PlannerConfig(use_exploration=False, revisit_window=2), [b, a, b, a, a, a])
+    assert out.action is Action.GO_RIGHT  # b's visits lie before the window

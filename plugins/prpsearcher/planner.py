@@ -46,6 +46,7 @@ class PlannerConfig:
     fallback: str = one_of("exploitation", FALLBACKS)  # answer after failed re-asks: exploitation = the advice (then Go Forward), exploration, forward, stop
     goal_patience: int = 8  # steps one exploitation goal may be chased without getting nearer before its cells are dropped (also after 2 back-and-forth advices)
     revisit_window: int = 16  # exploitation never advises a move back to a pose of this many last steps (0: off)
+    loop_visits: int = 2  # an answer moving to a pose flown to this many times in the last revisit_window steps is replaced by the most exploring other move (0: off)
     dump_views: bool = True  # with runner.dump_visuals: one PNG per step with the advice drawn
     initial_scan: bool = True  # turn to look all four ways in the first three steps (unless the target is sighted): a person's first move
     pursue: bool = True  # keep flying toward a candidate the answer approached until it is confirmed or ruled out
@@ -59,6 +60,8 @@ class PlannerConfig:
     def validate(self) -> None:
         if self.theta < 0:
             raise InvalidConfig("theta", self.theta, ">= 0")
+        if self.loop_visits < 0:
+            raise InvalidConfig("loop_visits", self.loop_visits, ">= 0 (0: off)")
 
 
 def row_keys(rows: np.ndarray) -> np.ndarray:
@@ -263,6 +266,15 @@ class PRPPlanner(Planner):
 
     # -- advice -----------------------------------------------------------------------------
     def _exploration(self, obs: Observation, memory: Memory, feasible: list[Action]) -> Optional[Advice]:
+        best, frac = self._most_exploring(obs, memory, feasible)
+        memory.last_reward_fraction = frac
+        if best is None or frac <= self.cfg.theta:
+            return None
+        return Advice(best, float(frac))
+
+    def _most_exploring(self, obs: Observation, memory: Memory, moves: list[Action]) -> tuple[Optional[Action], float]:
+        """The move of `moves` whose predicted view clears the most uncertainty (eq. 12), and that
+        reduction as a fraction of the IPT normaliser."""
         s, U = self.task.scene, memory.uncertainty
         intr = obs.intrinsics.scaled(self.cfg.predict_width,
                                      max(1, round(self.cfg.predict_width * obs.intrinsics.height / obs.intrinsics.width)))
@@ -283,7 +295,7 @@ class PRPPlanner(Planner):
             occ = np.compress(d2 <= reach * reach, occ, axis=0)
         best, best_r = None, -1.0
         near_cache: dict = {}
-        for a in feasible:
+        for a in moves:
             r = self._reward(predict(obs.pose, a, s), obs, memory, flat, centres, occ, intr, near_cache)
             if r > best_r:
                 best, best_r = a, r
@@ -293,11 +305,7 @@ class PRPPlanner(Planner):
             denom = 3.0 * n_reach * k * k
         else:
             denom = U.initial_total
-        frac = best_r * k * k / denom if denom > 0 else 0.0
-        memory.last_reward_fraction = frac
-        if best is None or frac <= self.cfg.theta:
-            return None
-        return Advice(best, float(frac))
+        return best, (best_r * k * k / denom if denom > 0 else 0.0)
 
     def _exploitation(self, obs: Observation, memory: Memory, feasible: list[Action]) -> Optional[Advice]:
         cog = memory.cognitive
@@ -396,6 +404,32 @@ class PRPPlanner(Planner):
         towards = [a for a in feasible if pose_key(predict(obs.pose, a, self.task.scene)) not in recent]
         return [a for a in towards if a is not INVERSE.get(last)] or feasible
 
+    def _unloop(self, obs: Observation, memory: Memory, feasible: list[Action], answer: PlanAnswer) -> PlanAnswer:
+        """`answer`, unless its move returns to a pose flown to `loop_visits` times in the last
+        `revisit_window` steps: then the most exploring of the other moves (without exploration:
+        Go Forward, else the first). Advice that each view renews (a look-alike on either side, an
+        exploration reward that moving back restores) otherwise swings between two poses until the
+        step limit; the guard on exploitation alone does not stop the other sources."""
+        if self.cfg.loop_visits <= 0 or answer.action is Action.STOP:
+            return answer
+        s = self.task.scene
+        recent = [pose_key(p) for p in memory.trajectory[-self.cfg.revisit_window - 1:]]
+
+        def visits(a: Action) -> int:
+            return recent.count(pose_key(predict(obs.pose, a, s)))
+
+        if visits(answer.action) < self.cfg.loop_visits:
+            return answer
+        others = [a for a in feasible if a is not answer.action and visits(a) < self.cfg.loop_visits]
+        if not others:
+            return answer
+        memory.counters["loops_broken"] += 1
+        if self.cfg.use_exploration:
+            move = self._most_exploring(obs, memory, others)[0] or others[0]
+        else:
+            move = Action.GO_FORWARD if Action.GO_FORWARD in others else others[0]
+        return PlanAnswer(move, False, "unloop")
+
     # -- the step -------------------------------------------------------------------------------
     def plan(self, obs: Observation, memory: Memory) -> Decision:
         with timed(memory, "uncertainty_observe"):
@@ -431,6 +465,7 @@ class PRPPlanner(Planner):
                 and Action.TURN_LEFT in feasible:
             # the advice rests on what one view showed; three turns show the other three ways first
             answer = PlanAnswer(Action.TURN_LEFT, False, "scan")
+        answer = self._unloop(obs, memory, feasible, answer)
         if self.cfg.pursue and answer.source in ("approach", "landmark") and 0 <= answer.candidate < len(candidates) \
                 and candidates[answer.candidate].aim is not None:
             memory.sighted, memory.sighted_steps = from_level_frame(*candidates[answer.candidate].aim, obs.pose), 0
