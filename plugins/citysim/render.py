@@ -196,8 +196,11 @@ class Renderer:
         np.minimum(col, 255, out=col)
         rgb = col.astype(np.uint8)
         if len(sky):
-            dz = np.clip(self._rays[sky, 5] / self.ray_norm[sky], 0.0, 1.0)[:, None] ** 0.6
-            rgb[sky] = (SKY_HORIZON * (1.0 - dz) + SKY_TOP * dz).astype(np.uint8)
+            dz = np.clip(self._rays[sky, 5] / self.ray_norm[sky], 0.0, 1.0) ** 0.6
+            up = 1.0 - dz
+            # one channel at a time: broadcasting over a 3-wide axis is twice as slow, same bytes
+            for c in range(3):
+                rgb[:, c][sky] = (SKY_HORIZON[c] * up + SKY_TOP[c] * dz).astype(np.uint8)
         depth = np.minimum(t, MAX_DEPTH).astype(np.float32)
         inst = np.take(tb.inst, prim)
         sem = np.take(tb.cls, prim)
