@@ -260,3 +260,42 @@ def test_an_answer_swinging_between_two_poses_is_replaced_on_the_third_return():
     assert out.action is Action.GO_RIGHT and broken == 0
     out, broken, _ = answer(PlannerConfig(use_exploration=False, revisit_window=2), [b, a, b, a, a, a])
     assert out.action is Action.GO_RIGHT  # b's visits lie before the window
+
+
+def test_a_uav_at_the_corner_of_occupied_cells_is_not_left_only_turning():
+    """A UAV at the shared corner of occupied 2 m cells (1.7 m from their centres, 1.8 m from the
+    measured surface) passes nearer one of those centres on every move than it is now, so the voxel
+    test leaves only the turns (seen: 4 of 240 development episodes turned in place for 40 steps);
+    the moves clear of the measured points by `tight_clearance` are then offered, the one through
+    the points is not, and `tight_clearance=None` keeps the turns only."""
+    from types import SimpleNamespace
+
+    from avos_nav.maps import VoxelGrid
+    from avos_nav.maps.occupancy import OCCUPIED, OccupancyMap
+    from avos_plugins.citysim.scenes import scene_info
+    from avos_plugins.prpsearcher.planner import PlannerConfig, PRPPlanner
+
+    scene = scene_info("1")
+    pose = Pose(20.0, 30.0, 6.0, 90.0)
+    grid = VoxelGrid.from_bounds([-100.0, -100.0, 0.0], [100.0, 100.0, 40.0], 2.0)  # cell corners at even metres
+    occ = OccupancyMap(grid)
+    corner = np.array([[dx, dy, dz] for dx in (-1, 1) for dy in (-1, 1) for dz in (-1, 1) if (dx, dy) != (1, 1)], float)
+    flat = np.unique(grid.flat_of_points(pose.position + corner))
+    occ.state[flat], occ._occupied = OCCUPIED, flat
+    # the measured surface: a post 1.8 m off, on the (-x, -y) diagonal, from the ground to 10 m
+    post = np.array([[18.7, 28.7, z] for z in np.arange(0.0, 10.0, 0.25)])
+
+    def feasible(cfg):  # reads `post` when called
+        planner = PRPPlanner(cfg, llm=object())
+        planner.task = SimpleNamespace(scene=scene)
+        memory = SimpleNamespace(occupancy=occ, points=post, blocked=set(), last=None)
+        return set(planner._feasible(SimpleNamespace(pose=pose), memory))
+
+    turns = {Action.TURN_LEFT, Action.TURN_RIGHT}
+    assert feasible(PlannerConfig(tight_clearance=None)) == turns
+    assert feasible(PlannerConfig()) == turns | {Action.GO_UP, Action.GO_DOWN, Action.GO_LEFT, Action.GO_RIGHT,
+                                                 Action.GO_FORWARD}
+    # a lamp post 5 m ahead (heading +y) blocks Go Forward; Go Left passes the first post 1.3 m off
+    post = np.vstack([post, [[20.0, 35.0, z] for z in np.arange(0.0, 10.0, 0.25)]])
+    assert feasible(PlannerConfig()) == turns | {Action.GO_UP, Action.GO_DOWN, Action.GO_LEFT, Action.GO_RIGHT}
+    assert Action.GO_LEFT not in feasible(PlannerConfig(tight_clearance=1.5))

@@ -43,6 +43,7 @@ class PlannerConfig:
     predict_width: int = 48  # width of the predicted depth images for candidate moves
     reward_stride: int = 2  # candidate rewards sum over every n-th cell column in x and y, scaled by n^2 (1: all cells)
     clearance: float = 2.0  # metres kept from known obstacles when checking a move
+    tight_clearance: Optional[float] = 0.5  # when `clearance` leaves only the turns: metres kept from the measured points alone (None: only turn)
     fallback: str = one_of("exploitation", FALLBACKS)  # answer after failed re-asks: exploitation = the advice (then Go Forward), exploration, forward, stop
     goal_patience: int = 8  # steps one exploitation goal may be chased without getting nearer before its cells are dropped (also after 2 back-and-forth advices)
     revisit_window: int = 16  # exploitation never advises a move back to a pose of this many last steps (0: off)
@@ -252,7 +253,7 @@ class PRPPlanner(Planner):
             memory.blocked.add((pose_key(pose), last[1]))  # the simulator refused that move from here
         pts = getattr(memory, "points", np.zeros((0, 3)))
         pts = pts[:: max(1, len(pts) // 4000)] if len(pts) else pts
-        out = []
+        out, tight = [], []
         for a in in_bounds_moves(pose, s):
             if (pose_key(pose), a) in memory.blocked:
                 continue
@@ -260,8 +261,15 @@ class PRPPlanner(Planner):
                 end = predict(pose, a, s).position
                 if memory.occupancy.segment_blocked(pose.position, end, self.cfg.clearance) or \
                         segment_blocked(pts, pose.position, end, self.cfg.clearance):
+                    tight.append((a, end))
                     continue
             out.append(a)
+        if self.cfg.tight_clearance is not None and not any(a not in (Action.TURN_LEFT, Action.TURN_RIGHT) for a in out):
+            # hemmed in: a UAV at the corner of occupied 2 m cells passes nearer one of their centres
+            # on every move than it is now, and would only turn for the rest of the episode; the
+            # measured points (not cell centres) judge the moves then, with the tighter clearance
+            # (the simulator refuses a collision once, and that move is not tried again from here)
+            out += [a for a, end in tight if not segment_blocked(pts, pose.position, end, self.cfg.tight_clearance)]
         return out or [Action.TURN_LEFT, Action.TURN_RIGHT]
 
     # -- advice -----------------------------------------------------------------------------
