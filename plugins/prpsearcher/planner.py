@@ -63,6 +63,8 @@ class PlannerConfig:
             raise InvalidConfig("theta", self.theta, ">= 0")
         if self.loop_visits < 0:
             raise InvalidConfig("loop_visits", self.loop_visits, ">= 0 (0: off)")
+        if self.tight_clearance is not None and self.tight_clearance < 0:
+            raise InvalidConfig("tight_clearance", self.tight_clearance, ">= 0 metres, or null (only turn)")
 
 
 def row_keys(rows: np.ndarray) -> np.ndarray:
@@ -264,7 +266,7 @@ class PRPPlanner(Planner):
                     tight.append((a, end))
                     continue
             out.append(a)
-        if self.cfg.tight_clearance is not None and not any(a not in (Action.TURN_LEFT, Action.TURN_RIGHT) for a in out):
+        if self.cfg.tight_clearance is not None and set(out) <= {Action.TURN_LEFT, Action.TURN_RIGHT}:
             # hemmed in: a UAV at the corner of occupied 2 m cells passes nearer one of their centres
             # on every move than it is now, and would only turn for the rest of the episode; the
             # measured points (not cell centres) judge the moves then, with the tighter clearance
