@@ -116,6 +116,7 @@ class Candidate:
     width: Optional[float] = None  # horizontal extent of the region's points, metres
     beyond: Optional[tuple[float, float, float]] = None  # no range (past the depth clip): (ahead, left, up) of the point at the clip on the region's middle ray
     top: Optional[float] = None  # metres above the ground (z = 0) of the region's highest points in view: its height when the view cuts off only its base, a lower bound when it cuts off its top
+    low: Optional[tuple[float, float, float]] = None  # (ahead, left, up) of its near low corner (nearest and lowest points, median left): what a nearer level camera loses first
 
     @property
     def aim(self) -> Optional[tuple[float, float, float]]:

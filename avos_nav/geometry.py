@@ -85,19 +85,20 @@ def ray_offset(u: float, v: float, intr: Intrinsics, pose: Pose, rng: float) -> 
 
 def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.ndarray, max_depth: float = 100.0,
                     stride: int = 2) -> tuple[float | None, tuple[float, float, float] | None, float | None, float | None,
-                                              float | None]:
+                                              float | None, tuple[float, float, float] | None]:
     """Median straight-line range (metres) to the valid pixels of `mask`, the median offset of
     those points as (ahead, left, up) metres in the agent's level body frame, the region's height
     (metres from its lowest to its highest point; None when the image edge cuts it off), its
-    horizontal width (the larger spread of its points along or across the heading) and its top
-    (metres above the ground, z = 0, of its highest points).
+    horizontal width (the larger spread of its points along or across the heading), its top
+    (metres above the ground, z = 0, of its highest points) and its near low corner (ahead and up
+    of its nearest and lowest points, its median left).
 
     Planar depth understates how far an object off the optical axis is (by up to 1/cos 45 deg at
     the image edge), and success is judged on straight-line distance, so targets are judged by range.
     """
     rows = np.flatnonzero(mask.any(axis=1))
     if len(rows) == 0:
-        return None, None, None, None, None
+        return None, None, None, None, None, None
     cols = np.flatnonzero(mask[rows[0]:rows[-1] + 1].any(axis=0))  # the other rows hold none of the region
     # the stride grid (rows and columns 0, stride, 2 stride, ...) within the region's box only:
     # the same pixels in the same order as over the whole image, for a fraction of the scan
@@ -110,7 +111,7 @@ def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.nd
     d = depth[v, u].astype(np.float64)
     ok = np.isfinite(d) & (d > 0) & (d < max_depth - 1e-3)
     if not ok.any():
-        return None, None, None, None, None
+        return None, None, None, None, None, None
     x = (u[ok] + 0.5 - intr.cx) / intr.fx
     y = (v[ok] + 0.5 - intr.cy) / intr.fy
     cam = np.stack([x, y, np.ones_like(x)], axis=1) * d[ok][:, None]
@@ -120,7 +121,8 @@ def region_geometry(depth: np.ndarray, intr: Intrinsics, pose: Pose, mask: np.nd
     (a_lo, l_lo, lo, _), (a_hi, l_hi, hi, _), med = quantiles(
         np.stack([ahead, left, up, d[ok] * np.sqrt(1.0 + x * x + y * y)]), (2, 98))
     return (float(med[3]), (float(med[0]), float(med[1]), float(med[2])),
-            None if cut else float(hi - lo), float(max(a_hi - a_lo, l_hi - l_lo)), float(pose.z + hi))
+            None if cut else float(hi - lo), float(max(a_hi - a_lo, l_hi - l_lo)), float(pose.z + hi),
+            (float(a_lo), float(med[1]), float(lo)))
 
 
 def quantiles(rows: np.ndarray, percents: tuple[float, ...]) -> tuple[np.ndarray, ...]:

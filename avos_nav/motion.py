@@ -6,6 +6,7 @@ import numpy as np
 from avos_core.types import Action, Pose, SceneInfo, normalize_yaw
 
 TURN_DEG = 90.0
+LOW_MARGIN = 1.0  # degrees: how far inside the view an object's near low corner counts as in view
 # the move that takes another back (Go Forward has none: there is no Go Backward)
 INVERSE = {Action.TURN_LEFT: Action.TURN_RIGHT, Action.TURN_RIGHT: Action.TURN_LEFT, Action.GO_LEFT: Action.GO_RIGHT,
            Action.GO_RIGHT: Action.GO_LEFT, Action.GO_UP: Action.GO_DOWN, Action.GO_DOWN: Action.GO_UP}
@@ -61,6 +62,22 @@ def in_view(pose: Pose, goal: np.ndarray, fov: tuple[float, float], margin: floa
     bearing = normalize_yaw(np.degrees(np.arctan2(delta[1], delta[0])) - pose.yaw)
     elevation = np.degrees(np.arctan2(delta[2], horiz))
     return abs(bearing) <= fov[0] - margin and abs(elevation) <= fov[1] - margin
+
+
+def loses_base(offset: tuple[float, float, float], low: tuple[float, float, float], feasible: list[Action],
+               step_x: float, step_z: float, fov: tuple[float, float]) -> bool:
+    """Whether every translation that gets nearer to `offset` (ahead, left, up metres from the UAV) drops
+    `low`, the object's near low corner and in view now, out of the view: with 10 or 20 m moves a
+    level camera overshoots from where it sees a small object whole to where it sees its top only."""
+    here = Pose(0.0, 0.0, 0.0)
+    goal, base = np.asarray(offset, float), np.asarray(low, float)
+    if not in_view(here, base, fov, LOW_MARGIN):
+        return False
+    now = float(np.linalg.norm(goal))
+    nearer = [p for p in (apply_action(here, a, step_x, step_z) for a in feasible
+                          if a not in (Action.TURN_LEFT, Action.TURN_RIGHT, Action.STOP))
+              if float(np.linalg.norm(goal - p.position)) < now - 1e-9]
+    return bool(nearer) and not any(in_view(p, base, fov, LOW_MARGIN) for p in nearer)
 
 
 def action_toward(pose: Pose, goal: np.ndarray, scene: SceneInfo, candidates: list[Action] | None = None,

@@ -13,15 +13,15 @@ from avos_nav.offline import OfflineKit
 
 
 def candidate_from_detection(det: Any, i: int, obs: Any) -> Candidate:
-    """Detection `i` of `det` with its range, offset, height, width and top from the agent's own depth
-    sensor; a region wholly past the sensor's clip gets the point on its middle ray at the clip (`beyond`)."""
+    """Detection `i` of `det` with its range, offset, height, width, top and near low corner from the
+    agent's own depth sensor; a region wholly past the sensor's clip gets the point on its middle ray at the clip (`beyond`)."""
     mask = det.mask(i)
     box = tuple(float(b) for b in det.boxes[i])
-    rng, off, height, width, top = region_geometry(obs.depth, obs.intrinsics, obs.pose, mask, obs.max_depth)
+    rng, off, height, width, top, low = region_geometry(obs.depth, obs.intrinsics, obs.pose, mask, obs.max_depth)
     beyond = None
     if rng is None and mask.any():
         beyond = ray_offset(0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3]), obs.intrinsics, obs.pose, obs.max_depth)
-    return Candidate(box, det.labels[i], float(det.scores[i]), rng, mask, off, height, width, beyond, top)
+    return Candidate(box, det.labels[i], float(det.scores[i]), rng, mask, off, height, width, beyond, top, low)
 
 
 @dataclass

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from avos_nav.geometry import quantiles, region_geometry
-from avos_nav.motion import action_toward_offset, in_view
+from avos_nav.motion import action_toward_offset, in_view, loses_base
 from avos_core.types import Action, Intrinsics, Pose
 
 
@@ -14,7 +14,7 @@ def test_region_geometry_measures_range_offset_and_height():
     mask[200:280, 480:560] = True  # right of the centre, around the horizon
     depth[mask] = 20.0
     pose = Pose(5.0, 7.0, 30.0, yaw=90.0)  # facing +y: the region is ahead and to the right
-    rng, (ahead, left, up), height, width, top = region_geometry(depth, intr, pose, mask)
+    rng, (ahead, left, up), height, width, top, low = region_geometry(depth, intr, pose, mask)
     assert width == pytest.approx(80 / 320 * 20.0, abs=0.5)
     u = (520 - 320) / 320  # the region's centre column, in focal lengths
     assert ahead == pytest.approx(20.0, abs=0.2)
@@ -23,12 +23,13 @@ def test_region_geometry_measures_range_offset_and_height():
     assert rng == pytest.approx(20.0 * np.sqrt(1 + u * u), abs=0.3)
     assert height == pytest.approx(80 / 320 * 20.0, abs=0.5)
     assert top == pytest.approx(30.0 + 40 / 320 * 20.0, abs=0.5)  # above the ground: the camera's 30 m and half the region
+    assert low == pytest.approx((20.0, left, -40 / 320 * 20.0), abs=0.3)  # its near low corner: a face, so 20 m ahead
     cut = mask.copy()
     cut[:10] = True
     depth[cut] = 20.0
     assert region_geometry(depth, intr, pose, cut)[2] is None  # cut off by the top of the image
     assert region_geometry(depth, intr, pose, cut)[4] > top  # its top is higher, though not its whole height
-    assert region_geometry(np.full((480, 640), 100.0, np.float32), intr, pose, mask) == (None, None, None, None, None)
+    assert region_geometry(np.full((480, 640), 100.0, np.float32), intr, pose, mask) == (None,) * 6
 
 
 def test_action_toward_an_offset():
@@ -55,6 +56,17 @@ def test_an_approach_keeps_what_it_sees_in_view():
     assert action_toward_offset((-30.0, 1.0, 0.0), moves, 10.0, 5.0, fov=fov) is Action.TURN_LEFT
     assert in_view(Pose(0.0, 0.0, 0.0), np.array([20.0, 0.0, -5.0]), fov)
     assert not in_view(Pose(0.0, 0.0, 0.0), np.array([5.0, 0.0, -9.0]), fov)
+
+
+def test_a_move_that_drops_an_objects_base_below_the_view_is_told_apart():
+    fov = (45.0, 36.87)
+    forward = [Action.GO_FORWARD, Action.GO_UP, Action.TURN_LEFT]
+    # 15 m ahead and 4.4 m below, its near low corner 14.5 m ahead at the ground: Go Forward leaves 4.5 m
+    assert loses_base((15.0, 0.0, -4.4), (14.5, 0.0, -5.8), forward, 10.0, 5.0, fov)
+    assert not loses_base((15.0, 0.0, -4.4), (14.5, 0.0, -5.8), forward + [Action.GO_DOWN], 10.0, 5.0, fov)
+    assert not loses_base((40.0, 0.0, -4.4), (39.5, 0.0, -5.8), forward, 10.0, 5.0, fov)  # far: still in view
+    assert not loses_base((8.0, 0.0, -4.4), (7.5, 0.0, -7.0), forward, 10.0, 5.0, fov)  # its base is out of view now
+    assert not loses_base((15.0, 0.0, -4.4), (14.5, 0.0, -5.8), [Action.GO_UP, Action.TURN_LEFT], 10.0, 5.0, fov)
 
 
 def test_a_pose_keeps_one_read_only_rotation():

@@ -157,6 +157,28 @@ def test_a_target_seen_from_afar_is_approached_not_confirmed(llm):
     assert near.identified and near.action is Action.STOP
 
 
+def test_a_small_target_is_judged_where_the_next_move_would_lose_it_below_the_view(llm):
+    """A bus station 18.5 m off (its centre, estimated), 4.4 m below: Go Forward, the only move that gets
+    nearer, lands 8.5 m off with the station under the level camera's lower edge; the view now shows it
+    whole, so it is judged from here (with `confirm_slack`), as when no move gets nearer."""
+    target, _ = scene_with((200, 30, 30))
+    red, mask = scene_with((200, 30, 30))
+    fov = (45.0, 36.87)
+
+    def q(low, feasible):
+        cand = Candidate((40, 30, 80, 70), "car", 0.9, 18.5, mask, (18.5, 0.0, -4.4), 2.6, 3.0, None, 2.6, low)
+        return PlanningQuery("a red car", red, feasible, target, "vehicle", None, None, [cand], "stop", "t", 0, fov=fov)
+
+    ahead = (Action.GO_FORWARD, Action.GO_UP, Action.TURN_LEFT)
+    a = llm.ask(q((18.0, 0.0, -5.8), ahead), Counter())
+    assert a.identified and a.action is Action.STOP
+    # without the corner (or with it out of view already) the approach flies on, as before
+    assert llm.ask(q(None, ahead), Counter()).action is Action.GO_FORWARD
+    assert llm.ask(q((18.0, 0.0, -40.0), ahead), Counter()).action is Action.GO_FORWARD
+    # Go Down gets nearer and keeps it whole in view: the nearer view judges it
+    assert not llm.ask(q((18.0, 0.0, -5.8), ahead + (Action.GO_DOWN,)), Counter()).identified
+
+
 def test_planning_follows_the_appendix_rule_deterministically(llm):
     view, _ = scene_with((30, 30, 200))
     feasible = (Action.GO_FORWARD, Action.TURN_LEFT, Action.GO_UP)

@@ -41,7 +41,7 @@ class OfflineConfig:
     confirm_look_alikes: bool = False  # a look-alike's label (a car for "a pickup truck") may be confirmed; false: it is only flown to
     far_sighting: bool = True  # when nothing in range is sighted, fly along the ray toward a look-alike past the depth sensor's clip (no range)
     min_region_fraction: float = 0.0003  # a candidate smaller than this share of the view is trusted less
-    confirm_slack: float = 3.0  # metres the confirmation range stretches when no move brings the UAV nearer (at most the 20 m success radius)
+    confirm_slack: float = 3.0  # metres the confirmation range stretches when no move brings the UAV nearer, or each that does would lose its base below the view (at most the 20 m success radius)
     named_slack: float = 2.0  # metres the confirmation range stretches for a flat candidate (a sign, a shop front) on which the target's name was read (its range errs by under a metre)
     confirm_distance: float = 17.0  # metres to the object's centre (`Decisions.centre_range`); farther ones are never confirmed (3 m inside the 20 m success radius: the range is estimated)
     target_crop: float = 0.6  # central share of the target image taken as the target's appearance

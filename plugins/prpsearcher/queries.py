@@ -10,7 +10,7 @@ import numpy as np
 from avos_core.queries import NUMBER, Candidate, ParseError, Query, bool_word, find_action, fraction, json_in, norm_class, strip_fence
 from avos_core.types import Action
 from avos_nav.geometry import same_place
-from avos_nav.motion import action_toward_offset
+from avos_nav.motion import action_toward_offset, loses_base
 from avos_nav.offline import OfflineKit
 
 
@@ -198,6 +198,13 @@ class PlanningQuery(Query):
             turns = (Action.TURN_LEFT, Action.TURN_RIGHT)
             # the level camera loses what lies steeply below: descend first (max_depression)
             move = action_toward_offset(offset, list(self.feasible), self.step_x, self.step_z, self.max_depression, self.fov)
+            low = self.candidates[seen].low
+            if self.fov is not None and low is not None and move not in turns \
+                    and loses_base(offset, low, list(self.feasible), self.step_x, self.step_z, self.fov) \
+                    and kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates,
+                                     closer=False, recalled=self.recalled)[0]:
+                # every nearer move would lose what is in view: judge it from here, as when none gets nearer
+                return PlanAnswer(Action.STOP, True, "identified")
             if move in turns and abs(offset[1]) < offset[0]:
                 # in front, and no move gets nearer: turning away would lose it, so judge it from here
                 if kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates, closer=False,
