@@ -9,6 +9,7 @@ import pytest
 
 import avos_testkit
 from avos_core import plugins
+from avos_core.config import InvalidConfig
 from avos_core.errors import AvosError
 from avos_core.runner import Worker, run_episode
 from avos_core.tasks import load_task_file
@@ -299,6 +300,5 @@ def test_a_uav_at_the_corner_of_occupied_cells_is_not_left_only_turning():
     post = np.vstack([post, [[20.0, 35.0, z] for z in np.arange(0.0, 10.0, 0.25)]])
     assert feasible(PlannerConfig()) == turns | {Action.GO_UP, Action.GO_DOWN, Action.GO_LEFT, Action.GO_RIGHT}
     assert Action.GO_LEFT not in feasible(PlannerConfig(tight_clearance=1.5))
-    from avos_core.config import InvalidConfig
     with pytest.raises(InvalidConfig, match="tight_clearance"):
         PlannerConfig(tight_clearance=-1.0).validate()

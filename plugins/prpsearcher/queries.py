@@ -199,17 +199,15 @@ class PlanningQuery(Query):
             # the level camera loses what lies steeply below: descend first (max_depression)
             move = action_toward_offset(offset, list(self.feasible), self.step_x, self.step_z, self.max_depression, self.fov)
             low = self.candidates[seen].low
-            if self.fov is not None and low is not None and move not in turns \
-                    and loses_base(offset, low, list(self.feasible), self.step_x, self.step_z, self.fov) \
-                    and kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates,
-                                     closer=False, recalled=self.recalled)[0]:
-                # every nearer move would lose what is in view: judge it from here, as when none gets nearer
+            # no move gets nearer to it in front (turning away would lose it), or every nearer one would
+            # drop its base below the view: judge it from here
+            stuck = move in turns and abs(offset[1]) < offset[0]
+            overshoot = move not in turns and self.fov is not None and low is not None \
+                and loses_base(offset, low, list(self.feasible), self.step_x, self.step_z, self.fov)
+            if (stuck or overshoot) and kit.identify(self.target_image, self.view, self.target_text, self.category,
+                                                     self.candidates, closer=False, recalled=self.recalled)[0]:
                 return PlanAnswer(Action.STOP, True, "identified")
-            if move in turns and abs(offset[1]) < offset[0]:
-                # in front, and no move gets nearer: turning away would lose it, so judge it from here
-                if kit.identify(self.target_image, self.view, self.target_text, self.category, self.candidates, closer=False,
-                                recalled=self.recalled)[0]:
-                    return PlanAnswer(Action.STOP, True, "identified")
+            if stuck:
                 move = None  # a turn would only swing back at the next step: search on instead
             elif self.onward:
                 # prefer moves that neither undo the last one nor revisit a pose (else it alternates
