@@ -327,6 +327,31 @@ def test_a_building_sighted_whole_from_afar_is_confirmed_at_its_place_up_close(l
     assert not identify("car", ((14.0, -1.0, 1.0), 0.85))  # a near view shows all of a car: it judges
 
 
+def test_a_near_look_alike_is_not_confirmed_while_a_better_match_farther_off_is_in_view(llm, monkeypatch):
+    """Task 862 of the development set ("a pink building with 3 floors"): a neighbour 7 m off scored 0.78
+    and was confirmed, the target 26 m off scored 0.84 in the same view; the planning answer now flies to it."""
+    view, mask = scene_with((200, 30, 30))
+    near = Candidate((0, 0, 60, 120), "building", 0.9, 7.4, mask, (7.0, 2.0, 0.0))
+    far = Candidate((70, 40, 90, 120), "building", 0.9, 25.9, mask, (25.0, -5.0, 0.0))
+    text = "a pink building with 3 floors"
+
+    def identified(scores, cands):
+        monkeypatch.setattr(llm.decisions, "scored", lambda *a, **k: scores)
+        return llm.identify(view, view, text, "building", cands)[0]
+
+    assert identified([(0, 0.78)], [near])
+    assert not identified([(0, 0.78), (1, 0.84)], [near, far])
+    assert identified([(0, 0.78), (1, 0.81)], [near, far])  # within rival_margin: no better match
+    plan = PlanningQuery(text, view, (Action.GO_FORWARD, Action.TURN_LEFT), view, "building", None, None, [near, far],
+                         "stop", "t", 0)
+    monkeypatch.setattr(llm.decisions, "scored", lambda *a, **k: [(0, 0.78), (1, 0.84)])
+    answer = llm.ask(plan, Counter())
+    assert (answer.action, answer.source, answer.identified) == (Action.GO_FORWARD, "approach", False)
+    off = OfflineLLM(OfflineConfig(rival_margin=float("inf")))
+    monkeypatch.setattr(off.decisions, "scored", lambda *a, **k: [(0, 0.78), (1, 0.84)])
+    assert off.identify(view, view, text, "building", [near, far])[0]
+
+
 def test_a_region_past_the_depth_clip_gets_the_point_on_its_ray_at_the_clip():
     from avos_core.types import Detections, Intrinsics, Observation, Pose
     from avos_nav.queries import candidate_from_detection

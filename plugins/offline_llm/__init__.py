@@ -43,6 +43,7 @@ class OfflineConfig:
     min_region_fraction: float = 0.0003  # a candidate smaller than this share of the view is trusted less
     confirm_slack: float = 3.0  # metres the confirmation range stretches when no move brings the UAV nearer, or each that does would lose its base below the view (at most the 20 m success radius)
     named_slack: float = 2.0  # metres the confirmation range stretches for a flat candidate (a sign, a shop front) on which the target's name was read (its range errs by under a metre)
+    rival_margin: float = 0.05  # a candidate in confirmation range is not confirmed while a farther one in the same view scores more than this above it (inf: off)
     confirm_distance: float = 17.0  # metres to the object's centre (`Decisions.centre_range`); farther ones are never confirmed (3 m inside the 20 m success radius: the range is estimated)
     target_crop: float = 0.6  # central share of the target image taken as the target's appearance
     local_weight: float = 0.1  # weight of the ORB match rate vs colour; 0 skips ORB (faster; measured in docs/prpsearcher.md: a few more false stops)

@@ -215,9 +215,11 @@ class Decisions:
         # an estimated range errs, so confirm inside the success radius; stretch it only when
         # the UAV cannot get nearer (a facade with obstacles in front of it)
         reach = self.cfg.confirm_distance + (0.0 if closer else self.cfg.confirm_slack)
+        raw: dict[int, float] = {}
         for i, score in self.scored(target_image, view, text, category, candidates):
             if not self.cfg.confirm_look_alikes and not self.target_like(candidates[i].label, text, category, False):
                 continue  # up close a model tells a car from a pickup truck: a look-alike is only flown to
+            raw[i] = score
             d = self.centre_range(candidates[i])
             r = reach
             if i in self._named and canonical(candidates[i].label) in CS.FLAT:
@@ -228,6 +230,10 @@ class Decisions:
             trust = 0.0 if d is None else min(1.0, r / max(d, 1e-6))
             if score * trust > best:
                 best, best_i, best_ok = score * trust, i, d is not None and d <= r
+        if best_ok and any(sc > raw[best_i] + self.cfg.rival_margin for j, sc in raw.items() if j != best_i):
+            # a better match in the same view, too far to confirm: a model looking at both would not
+            # call the nearer one the target, it would go and look at the other
+            best_ok = False
         need = self.cfg.identify_threshold
         if self.cfg.ocr and own_name(text) and best_i not in self._named \
                 and not (self.cfg.illegible_ok and best_i in self._illegible):
