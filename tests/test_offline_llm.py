@@ -205,6 +205,8 @@ def test_planning_follows_the_appendix_rule_deterministically(llm):
 def test_bad_offline_config_is_one_line(llm):
     with pytest.raises(AvosError, match="default_action"):
         OfflineLLM(OfflineConfig(default_action="dance"))
+    with pytest.raises(AvosError, match="rival_margin"):
+        OfflineLLM(OfflineConfig(rival_margin=-0.1))
 
 
 def test_an_approach_never_turns_away_from_what_it_sees_ahead(llm):

@@ -83,6 +83,8 @@ class OfflineConfig:
     def validate(self) -> None:
         if not 0.0 < self.target_crop <= 1.0:
             raise InvalidConfig("target_crop", self.target_crop, "(0, 1]", "a share of the target image")
+        if not self.rival_margin >= 0.0:
+            raise InvalidConfig("rival_margin", self.rival_margin, ">= 0 (.inf: off)", "a score difference")
 
 
 class OfflineLLM(LLM):
