@@ -32,7 +32,7 @@ import numpy as np
 
 from avos_core.types import Intrinsics, Pose
 from avos_plugins.citysim.city import GROUND_Z, City
-from avos_plugins.citysim.render import (HAZE_FAR, HAZE_NEAR, HORIZON16, MAX_DEPTH, SKY_HORIZON, SKY_TOP, SUN, Renderer, tables)
+from avos_plugins.citysim.render import (HAZE_FAR, HAZE_M, HAZE_NEAR, HORIZON16, MAX_DEPTH, SKY_HORIZON, SKY_TOP, SUN, Renderer, tables)
 
 NEAR = 1e-3  # metres: the near plane; there is no far plane (reversed float depth, NEAR / z)
 SHADOW_RES = 4096  # shadow map side (texels) over the city's extent
@@ -52,10 +52,18 @@ out vec2 st;
 #if SHADOWS
 out vec3 wpos;
 #endif
+#if HAZE
+out float haze_f;
+#endif
 flat out ivec4 tri;
 void main() {
     vec3 c = cam_from_world * (in_pos - eye);
     st = in_st;
+#if HAZE
+    // the haze weight per vertex, interpolated across the triangle (classic per-vertex fog): it
+    // varies slowly with range, and a per-fragment range costs llvmpipe a tenth of the frame
+    haze_f = 256.0 * (1.0 - exp(-max(min(length(in_pos - eye), HAZE_FAR) - HAZE_NEAR, 0.0) / HAZE_M));
+#endif
 #if SHADOWS
     wpos = in_pos;
 #endif
@@ -69,9 +77,6 @@ void main() {
 _FS = """
 #version 330
 uniform usampler2D atlas;
-uniform isampler2D haze_tab;
-uniform vec4 pix;       // camera ray of a pixel centre: ((x - pix.x) / pix.y, (y - pix.z) / pix.w, 1)
-uniform vec2 inv_f;     // 1 / pix.y, 1 / pix.w
 uniform uvec3 horizon;
 uniform int ambient16;
 uniform sampler2D shadow_map;
@@ -80,6 +85,9 @@ uniform float shadow_bias;
 in vec2 st;
 #if SHADOWS
 in vec3 wpos;
+#endif
+#if HAZE
+in float haze_f;
 #endif
 flat in ivec4 tri;
 layout(location = 0) out uvec4 out_rgb;
@@ -102,9 +110,7 @@ void main() {
 #endif
     col = (col * uint(shade)) >> 8;
 #if HAZE
-    vec2 cr = (gl_FragCoord.xy - pix.xz) * inv_f;
-    float d2 = min(sqrt(dot(cr, cr) + 1.0) / gl_FragCoord.w, HAZE_FAR);
-    uint f = uint(texelFetch(haze_tab, ivec2(int(d2 * 2.0), 0), 0).r);
+    uint f = uint(haze_f + 0.5);
     col = (col * (256u - f) + horizon * f) >> 8;
 #endif
     out_rgb = uvec4(min(col, uvec3(255u)), 255u);
@@ -182,7 +188,8 @@ void main() {}
 def _defines(src: str, **flags: bool) -> str:
     """The shader with the module's constants and compile-time switches (llvmpipe runs both sides of
     a branch on a uniform, so the options are compiled in, not tested per pixel)."""
-    consts = {"NEAR": NEAR, "MAX_DEPTH": MAX_DEPTH, "HAZE_FAR": HAZE_FAR, "HAZE_NEAR": HAZE_NEAR, "GROUND_Z": GROUND_Z}
+    consts = {"NEAR": NEAR, "MAX_DEPTH": MAX_DEPTH, "HAZE_FAR": HAZE_FAR, "HAZE_NEAR": HAZE_NEAR, "HAZE_M": HAZE_M,
+              "GROUND_Z": GROUND_Z}
     head, rest = src.split("\n", 2)[1], src.split("\n", 2)[2]
     lines = "".join(f"#define {k} {float(np.float32(v))!r}\n" for k, v in consts.items())
     lines += "".join(f"#define {k.upper()} {int(bool(v))}\n" for k, v in flags.items())
@@ -571,9 +578,7 @@ class RasterRenderer:
         gpu["atlas"].use(0)
         gpu["haze"].use(1)
         pix = (float(i.cx), float(i.fx), float(i.cy), float(i.fy))
-        u["pix"] = pix
-        u["inv_f"] = (1.0 / float(i.fx), 1.0 / float(i.fy))
-        u["atlas"], u["haze_tab"] = 0, 1
+        u["atlas"] = 0
         if shadows:
             tex, M, bias = r.shadow_map(g)
             tex.use(3)
