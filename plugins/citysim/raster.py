@@ -3,8 +3,9 @@
 `RasterRenderer` draws the same triangle soup as `avos_plugins.citysim.render.Renderer` casts rays
 at, with the same camera (OpenCV frame, pinhole, pixel centres), the same textures sampled the
 same way (per-triangle affine map into the atlas, power-of-two tiles wrapped with bit masks,
-nearest texel), the same fixed-point sun shading, haze table, sky gradient and analytic ground
-plane. One draw writes two render targets at once: RGB (RGBA8UI) and the packed instance and class
+nearest texel), the same fixed-point sun shading, sky gradient and analytic ground plane, and the
+same haze, computed per vertex and interpolated across each triangle (the ray caster and the
+open field look it up per pixel; see docs/citysim.md). One draw writes two render targets at once: RGB (RGBA8UI) and the packed instance and class
 ids (R32I, exact per pixel); a full-screen pass then fills the pixels no triangle covered (sky,
 the open field). The depth test runs on a 32-bit float depth buffer holding NEAR / z (reversed
 depth, no far plane), so which surface wins a pixel does not depend on a near/far ratio; the
