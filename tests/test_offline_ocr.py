@@ -155,6 +155,29 @@ def test_a_named_shop_is_a_shop_whatever_its_signboard():
     assert llm.identify(sign("CITY BANK"), board, text, "shop", [cand2])[0]  # read on its signboard: found
 
 
+def test_a_shop_front_is_read_with_the_signboard_above_it():
+    # the segmenter's "shop" is the front; its signboard, mounted just above, is another region
+    text = "A tea house named Oasis Tea House with a blue signboard"
+    target = sign("OASIS TEA")
+
+    def front(name: str) -> tuple[np.ndarray, Candidate]:
+        view = np.full((480, 640, 3), 120, np.uint8)
+        view[200:270, 140:500] = sign(name)
+        view[270:400, 140:500] = (40, 40, 160)
+        mask = np.zeros((480, 640), bool)
+        mask[270:400, 140:500] = True
+        return view, Candidate((140, 270, 500, 400), "shop", 1.0, 12.0, mask, (12.0, 0.0, 0.0), None, 8.0)
+
+    llm = OfflineLLM(OfflineConfig())
+    view, cand = front("OASIS TEA")
+    ok, conf, _ = llm.identify(target, view, text, "shop", [cand])
+    assert ok and conf >= llm.cfg.name_score - 1e-9  # its name, read on the signboard above the front
+    view, cand = front("CITY BANK")
+    _, wrong, _ = llm.identify(target, view, text, "shop", [cand])
+    _, plain, _ = OfflineLLM(OfflineConfig(ocr=False)).identify(target, view, text, "shop", [cand])
+    assert wrong == pytest.approx(plain * llm.cfg.name_mismatch)  # another shop's name: ruled out from afar
+
+
 @pytest.mark.parametrize("text, classes", [
     ("A silver building with 10 floors next to Star Grill", {"shop", "signboard"}),
     ("A red poster on the Royal Mansion", {"building"}),

@@ -84,6 +84,10 @@ SMALL_PRINT = ("poster", "billboard")
 # a part a segmenter labels apart from the target, that shows the target's name: a shop's signboard
 PARTS = {"shop": ("signboard",)}
 
+# where that part sits: the share of the object's height above its top that its name is read
+# over (a shop's signboard is mounted on the wall just above the front a segmenter calls "shop")
+PART_ABOVE = {"shop": 0.5}
+
 # targets whose face is their lettering: one wholly in view on which the name was not read is never confirmed
 # (seen obliquely, an other shop's signboard of the same colour reads as nothing, like the target)
 LETTER_FACES = ("sign", "signboard")

@@ -195,7 +195,9 @@ class Decisions:
                 legible.append((score, -i, i))
         out = dict(scored)
         for _, _, i in sorted(legible, reverse=True)[: cfg.ocr_per_view]:
-            best, other, lines = self._reading(view, candidates[i].box, (name,))
+            x0, y0, x1, y1 = candidates[i].box
+            y0 = max(0.0, y0 - CS.PART_ABOVE.get(canonical(candidates[i].label), 0.0) * (y1 - y0))
+            best, other, lines = self._reading(view, (x0, y0, x1, y1), (name,))
             if best >= cfg.name_match:
                 out[i] = max(out[i], cfg.name_score)
                 self._named.add(i)
