@@ -131,16 +131,20 @@ class Decisions:
                           key=lambda o: -(o.box[2] - o.box[0]) * (o.box[3] - o.box[1]))
         other = False
         for o in lettered[: self.cfg.landmark_per_view] if names else ():
-            best, elsewise, _ = self._reading(view, o.box, names)
+            best, elsewise, _ = self._reading(view, o, names)
             if best >= self.cfg.name_match:
                 return 1.0
             other = other or elsewise
         return self.cfg.context_missing if other else 1.0
 
-    def _reading(self, view: np.ndarray, box: Any, names: Sequence[str]) -> tuple[float, bool, list[str]]:
-        """(best fuzzy match of the lettering read in `box` with any of `names`, whether it shows
-        other lettering: nothing near a name, three letters or more) and the lines read."""
-        lines = [t for t, _ in self.reader.read(view, box)]
+    def _reading(self, view: np.ndarray, candidate: Any, names: Sequence[str]) -> tuple[float, bool, list[str]]:
+        """(best fuzzy match of the candidate's lettering with any of `names`, whether it shows
+        other lettering: nothing near a name, three letters or more) and the lines read. The crop is
+        its box, reaching up over a part that carries its name (`commonsense.PART_ABOVE`: a shop's
+        signboard, which a segmenter labels apart from the front)."""
+        x0, y0, x1, y1 = candidate.box
+        y0 = max(0.0, y0 - CS.PART_ABOVE.get(canonical(candidate.label), 0.0) * (y1 - y0))
+        lines = [t for t, _ in self.reader.read(view, (x0, y0, x1, y1))]
         best = max((name_match(t, n) for t in lines for n in names), default=0.0)
         return best, best < 0.5 and any(len(squash(t)) >= 3 for t in lines), lines
 
@@ -195,9 +199,7 @@ class Decisions:
                 legible.append((score, -i, i))
         out = dict(scored)
         for _, _, i in sorted(legible, reverse=True)[: cfg.ocr_per_view]:
-            x0, y0, x1, y1 = candidates[i].box
-            y0 = max(0.0, y0 - CS.PART_ABOVE.get(canonical(candidates[i].label), 0.0) * (y1 - y0))
-            best, other, lines = self._reading(view, (x0, y0, x1, y1), (name,))
+            best, other, lines = self._reading(view, candidates[i], (name,))
             if best >= cfg.name_match:
                 out[i] = max(out[i], cfg.name_score)
                 self._named.add(i)
@@ -298,7 +300,7 @@ class Decisions:
                     and h >= cfg.ocr_min_height:
                 legible.append((-h * (c.box[2] - c.box[0]), i))
         for _, i in sorted(legible)[: cfg.landmark_per_view]:
-            if self._reading(view, candidates[i].box, names)[0] >= cfg.name_match:
+            if self._reading(view, candidates[i], names)[0] >= cfg.name_match:
                 return i
         return -1
 
