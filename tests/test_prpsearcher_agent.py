@@ -140,6 +140,13 @@ def test_bad_planner_options_fail_on_one_line(tmp_path, monkeypatch):
         worker(red_car_tasks(tmp_path), monkeypatch, "agent.planner.attenuation=sideways")
     with pytest.raises(AvosError, match="prompt_mode"):
         worker(red_car_tasks(tmp_path), monkeypatch, "agent.perceiver.prompt_mode=guess")
+    # numbers out of range name their field and the valid range, on one line
+    for override, valid in (("clearance=-1", ">= 0 metres"), ("dbscan_eps=0", "> 0 cells"),
+                            ("max_depression=120", "0..90 degrees"), ("reward_stride=0", ">= 1")):
+        with pytest.raises(InvalidConfig) as err:
+            worker(red_car_tasks(tmp_path), monkeypatch, f"++agent.planner.{override}")
+        msg = str(err.value)
+        assert "\n" not in msg and f"agent.planner.{override.split('=')[0]}" in msg and valid in msg, msg
 
 
 def test_a_pursuit_the_view_no_longer_supports_is_ruled_out(tmp_path, monkeypatch):

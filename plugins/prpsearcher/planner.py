@@ -59,12 +59,25 @@ class PlannerConfig:
     miss_margin: float = 3.0  # metres the pursued place may lie behind the depth measured at its pixel and still count as in view
 
     def validate(self) -> None:
-        if self.theta < 0:
-            raise InvalidConfig("theta", self.theta, ">= 0")
-        if self.loop_visits < 0:
-            raise InvalidConfig("loop_visits", self.loop_visits, ">= 0 (0: off)")
-        if self.tight_clearance is not None and self.tight_clearance < 0:
-            raise InvalidConfig("tight_clearance", self.tight_clearance, ">= 0 metres, or null (only turn)")
+        # (field, lowest valid value, whether the lowest is itself invalid, what the error says)
+        limits = [("theta", 0, False, ">= 0"), ("exploit_threshold", 0, False, ">= 0"),
+                  ("dbscan_eps", 0, True, "> 0 cells"), ("dbscan_min_samples", 1, False, ">= 1"),
+                  ("max_cluster_cells", 1, False, ">= 1"), ("alpha", 0, True, "> 0"), ("paper_alpha", 0, True, "> 0"),
+                  ("uncertainty_cell_xy", 0, True, "> 0 metres, or null (the scene's)"),
+                  ("uncertainty_cell_z", 0, True, "> 0 metres, or null (the scene's)"),
+                  ("view_range", 0, True, "> 0 metres, or null (the depth clip)"), ("predict_width", 8, False, ">= 8 pixels"),
+                  ("reward_stride", 1, False, ">= 1"), ("clearance", 0, False, ">= 0 metres"),
+                  ("tight_clearance", 0, False, ">= 0 metres, or null (only turn)"),
+                  ("goal_patience", 0, False, ">= 0 steps"), ("revisit_window", 0, False, ">= 0 steps (0: off)"),
+                  ("loop_visits", 0, False, ">= 0 (0: off)"), ("pursuit_patience", 0, False, ">= 0 steps"),
+                  ("max_depression", 0, False, "0..90 degrees"), ("reach_radius", 0, False, ">= 0 metres"),
+                  ("pursuit_misses", 0, False, ">= 0 (0: never)"), ("miss_margin", 0, False, ">= 0 metres")]
+        for name, low, open_low, valid in limits:
+            v = getattr(self, name)
+            if v is not None and (v < low or (open_low and v == low)):
+                raise InvalidConfig(name, v, valid)
+        if self.max_depression > 90:
+            raise InvalidConfig("max_depression", self.max_depression, "0..90 degrees")
 
 
 def row_keys(rows: np.ndarray) -> np.ndarray:
