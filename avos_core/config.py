@@ -31,6 +31,19 @@ def one_of(default: Any, choices: Any, *, affects_results: bool = True) -> Any:
     return field(default=default, metadata={"choices": tuple(choices), "affects_results": affects_results})
 
 
+POSITIVE = 1e-12  # the low bound of `check_ranges` for a value that must be above 0
+
+
+def check_ranges(cfg: Any, ranges: dict[str, tuple[float, Optional[float], str]]) -> None:
+    """For a Config's ``validate()``: the first field of `ranges` outside its inclusive (low, high)
+    (high None: no upper bound) raises `InvalidConfig` with the range's text (``"> 0 metres"``); a
+    field set to None (its "off" or "the default") passes."""
+    for name, (low, high, valid) in ranges.items():
+        v = getattr(cfg, name)
+        if v is not None and not (v >= low and (high is None or v <= high)):
+            raise InvalidConfig(name, v, valid)
+
+
 def result_neutral(default: Any = dataclasses.MISSING, *, default_factory: Any = dataclasses.MISSING) -> Any:
     """A dataclass field that does not change results (excluded from the run fingerprint)."""
     meta = {"affects_results": False}

@@ -141,12 +141,15 @@ def test_bad_planner_options_fail_on_one_line(tmp_path, monkeypatch):
     with pytest.raises(AvosError, match="prompt_mode"):
         worker(red_car_tasks(tmp_path), monkeypatch, "agent.perceiver.prompt_mode=guess")
     # numbers out of range name their field and the valid range, on one line
-    for override, valid in (("clearance=-1", ">= 0 metres"), ("dbscan_eps=0", "> 0 cells"),
-                            ("max_depression=120", "0..90 degrees"), ("reward_stride=0", ">= 1")):
+    for override, valid in (("agent.planner.clearance=-1", ">= 0 metres"), ("agent.planner.dbscan_eps=0", "> 0 cells"),
+                            ("agent.planner.max_depression=120", "0..90 degrees"), ("agent.planner.reward_stride=0", ">= 1"),
+                            ("agent.perceiver.depth_stride=0", ">= 1 pixel"), ("agent.perceiver.max_classes=2", ">= min_classes"),
+                            ("agent.reasoner.recognition_factor=-1", ">= 0"), ("llm.inspiration=2", "0..1"),
+                            ("llm.confirm_distance=-3", ">= 0 metres")):
         with pytest.raises(InvalidConfig) as err:
-            worker(red_car_tasks(tmp_path), monkeypatch, f"++agent.planner.{override}")
+            worker(red_car_tasks(tmp_path), monkeypatch, f"++{override}")
         msg = str(err.value)
-        assert "\n" not in msg and f"agent.planner.{override.split('=')[0]}" in msg and valid in msg, msg
+        assert "\n" not in msg and override.split("=")[0] in msg and valid in msg, msg
 
 
 def test_a_pursuit_the_view_no_longer_supports_is_ruled_out(tmp_path, monkeypatch):

@@ -15,7 +15,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from avos_core.config import InvalidConfig, one_of, result_neutral
+from avos_core.config import POSITIVE, InvalidConfig, check_ranges, one_of, result_neutral
 from avos_core.errors import AvosError
 from avos_core.hookspecs import hookimpl
 from avos_core.interfaces import LLM
@@ -81,6 +81,19 @@ class OfflineConfig:
     landmark_per_view: int = 2  # lettered candidates read per view for a named neighbour, largest first (to fly to it, or beside a candidate to check it)
 
     def validate(self) -> None:
+        score, share, metres = ">= 0 (a score; above 1: never)", "0..1", ">= 0 metres"
+        check_ranges(self, {
+            **{k: (0, None, score) for k in ("identify_threshold", "sight_threshold", "recall_score", "recall_threshold",
+                                             "unread_threshold", "ocr_min_score", "name_match")},
+            "pursuit_margin": (0, None, ">= 0 (.inf: any sighting replaces the pursued one)"),
+            **{k: (0, 1, share) for k in ("min_region_fraction", "local_weight", "text_colour_weight", "text_colour_share",
+                                          "context_missing", "inspiration", "name_score", "name_mismatch",
+                                          "mention_attraction", "look_alike_attraction", "context_attraction",
+                                          "unrelated_attraction")},
+            **{k: (0, None, metres) for k in ("confirm_slack", "named_slack", "confirm_distance", "roof_height",
+                                              "cut_height_margin", "context_radius", "ocr_range")},
+            "storey_height": (POSITIVE, None, "> 0 metres"), "storey_tolerance": (0, None, ">= 0"),
+            **{k: (0, None, ">= 0") for k in ("ocr_min_height", "ocr_per_view", "landmark_per_view")}})
         if not 0.0 < self.target_crop <= 1.0:
             raise InvalidConfig("target_crop", self.target_crop, "(0, 1]", "a share of the target image")
         if not self.rival_margin >= 0.0:

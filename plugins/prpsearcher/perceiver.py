@@ -7,7 +7,7 @@ from typing import Optional
 
 import numpy as np
 
-from avos_core.config import one_of
+from avos_core.config import POSITIVE, check_ranges, one_of
 from avos_core.errors import AvosError
 from avos_nav.geometry import backproject
 from avos_core.interfaces import Memory, Perceiver
@@ -36,6 +36,14 @@ class PerceiverConfig:
     occupancy_cell: float = 2.0  # occupancy voxel size, metres
     occupancy_stride: int = 4  # pixels per occupied-hit sample
     free_stride: int = 24  # pixels per free-space ray
+
+    def validate(self) -> None:
+        check_ranges(self, {
+            "min_classes": (1, None, ">= 1"), "max_classes": (max(1, self.min_classes), None, f">= min_classes ({self.min_classes})"),
+            "cell_xy": (POSITIVE, None, "> 0 metres, or null (the scene's)"),
+            "cell_z": (POSITIVE, None, "> 0 metres, or null (the scene's)"), "map_margin": (0, None, ">= 0 metres"),
+            "depth_stride": (1, None, ">= 1 pixel"), "occupancy_cell": (POSITIVE, None, "> 0 metres"),
+            "occupancy_stride": (1, None, ">= 1 pixel"), "free_stride": (1, None, ">= 1 pixel")})
 
 
 class PRPPerceiver(Perceiver):

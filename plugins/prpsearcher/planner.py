@@ -7,7 +7,7 @@ from typing import Optional
 
 import numpy as np
 
-from avos_core.config import InvalidConfig, one_of
+from avos_core.config import POSITIVE, check_ranges, one_of
 from avos_core.errors import AvosError
 from avos_nav.geometry import from_level_frame, level_frame, segment_blocked
 from avos_core.interfaces import Memory, Planner
@@ -59,25 +59,18 @@ class PlannerConfig:
     miss_margin: float = 3.0  # metres the pursued place may lie behind the depth measured at its pixel and still count as in view
 
     def validate(self) -> None:
-        # (field, lowest valid value, whether the lowest is itself invalid, what the error says)
-        limits = [("theta", 0, False, ">= 0"), ("exploit_threshold", 0, False, ">= 0"),
-                  ("dbscan_eps", 0, True, "> 0 cells"), ("dbscan_min_samples", 1, False, ">= 1"),
-                  ("max_cluster_cells", 1, False, ">= 1"), ("alpha", 0, True, "> 0"), ("paper_alpha", 0, True, "> 0"),
-                  ("uncertainty_cell_xy", 0, True, "> 0 metres, or null (the scene's)"),
-                  ("uncertainty_cell_z", 0, True, "> 0 metres, or null (the scene's)"),
-                  ("view_range", 0, True, "> 0 metres, or null (the depth clip)"), ("predict_width", 8, False, ">= 8 pixels"),
-                  ("reward_stride", 1, False, ">= 1"), ("clearance", 0, False, ">= 0 metres"),
-                  ("tight_clearance", 0, False, ">= 0 metres, or null (only turn)"),
-                  ("goal_patience", 0, False, ">= 0 steps"), ("revisit_window", 0, False, ">= 0 steps (0: off)"),
-                  ("loop_visits", 0, False, ">= 0 (0: off)"), ("pursuit_patience", 0, False, ">= 0 steps"),
-                  ("max_depression", 0, False, "0..90 degrees"), ("reach_radius", 0, False, ">= 0 metres"),
-                  ("pursuit_misses", 0, False, ">= 0 (0: never)"), ("miss_margin", 0, False, ">= 0 metres")]
-        for name, low, open_low, valid in limits:
-            v = getattr(self, name)
-            if v is not None and (v < low or (open_low and v == low)):
-                raise InvalidConfig(name, v, valid)
-        if self.max_depression > 90:
-            raise InvalidConfig("max_depression", self.max_depression, "0..90 degrees")
+        check_ranges(self, {
+            "theta": (0, None, ">= 0"), "exploit_threshold": (0, None, ">= 0"), "dbscan_eps": (POSITIVE, None, "> 0 cells"),
+            "dbscan_min_samples": (1, None, ">= 1"), "max_cluster_cells": (1, None, ">= 1"), "alpha": (POSITIVE, None, "> 0"),
+            "paper_alpha": (POSITIVE, None, "> 0"), "uncertainty_cell_xy": (POSITIVE, None, "> 0 metres, or null (the scene's)"),
+            "uncertainty_cell_z": (POSITIVE, None, "> 0 metres, or null (the scene's)"),
+            "view_range": (POSITIVE, None, "> 0 metres, or null (the depth clip)"), "predict_width": (8, None, ">= 8 pixels"),
+            "reward_stride": (1, None, ">= 1"), "clearance": (0, None, ">= 0 metres"),
+            "tight_clearance": (0, None, ">= 0 metres, or null (only turn)"), "goal_patience": (0, None, ">= 0 steps"),
+            "revisit_window": (0, None, ">= 0 steps (0: off)"), "loop_visits": (0, None, ">= 0 (0: off)"),
+            "pursuit_patience": (0, None, ">= 0 steps"), "max_depression": (0, 90, "0..90 degrees"),
+            "reach_radius": (0, None, ">= 0 metres"), "pursuit_misses": (0, None, ">= 0 (0: never)"),
+            "miss_margin": (0, None, ">= 0 metres")})
 
 
 def row_keys(rows: np.ndarray) -> np.ndarray:

@@ -6,6 +6,7 @@ from typing import Optional
 
 import numpy as np
 
+from avos_core.config import check_ranges
 from avos_core.interfaces import Memory, Reasoner
 from avos_nav.maps import visible_in_observation
 from avos_plugins.prpsearcher.cognitive import CognitiveMap
@@ -26,6 +27,11 @@ class ReasonerConfig:
     visibility_margin: Optional[float] = None  # metres a cell centre may lie behind the measured depth; None: half a cell diagonal
     requery_on_new_classes: bool = False  # ask the attraction again when the map gains classes (reference: once per task)
     max_candidates: int = 8  # candidate regions passed to the planning query (most attractive, then largest)
+
+    def validate(self) -> None:
+        check_ranges(self, {"recognition_factor": (0, None, ">= 0 (x step_x)"),
+                            "visibility_margin": (0, None, ">= 0 metres, or null (half a cell diagonal)"),
+                            "max_candidates": (0, None, ">= 0")})
 
 
 class PRPReasoner(Reasoner):
