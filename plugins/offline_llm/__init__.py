@@ -15,7 +15,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from avos_core.config import POSITIVE, InvalidConfig, check_ranges, one_of, result_neutral
+from avos_core.config import POSITIVE, check_ranges, one_of, result_neutral
 from avos_core.errors import AvosError
 from avos_core.hookspecs import hookimpl
 from avos_core.interfaces import LLM
@@ -93,11 +93,9 @@ class OfflineConfig:
             **{k: (0, None, metres) for k in ("confirm_slack", "named_slack", "confirm_distance", "roof_height",
                                               "cut_height_margin", "context_radius", "ocr_range")},
             "storey_height": (POSITIVE, None, "> 0 metres"), "storey_tolerance": (0, None, ">= 0"),
-            **{k: (0, None, ">= 0") for k in ("ocr_min_height", "ocr_per_view", "landmark_per_view")}})
-        if not 0.0 < self.target_crop <= 1.0:
-            raise InvalidConfig("target_crop", self.target_crop, "(0, 1]", "a share of the target image")
-        if not self.rival_margin >= 0.0:
-            raise InvalidConfig("rival_margin", self.rival_margin, ">= 0 (.inf: off)", "a score difference")
+            **{k: (0, None, ">= 0") for k in ("ocr_min_height", "ocr_per_view", "landmark_per_view")},
+            "target_crop": (POSITIVE, 1, "(0, 1], a share of the target image"),
+            "rival_margin": (0, None, ">= 0, a score difference (.inf: off)")})
 
 
 class OfflineLLM(LLM):
