@@ -34,14 +34,15 @@ def one_of(default: Any, choices: Any, *, affects_results: bool = True) -> Any:
 POSITIVE = 1e-12  # the low bound of `check_ranges` for a value that must be above 0
 
 
-def check_ranges(cfg: Any, ranges: dict[str, tuple[float, Optional[float], str]]) -> None:
+def check_ranges(cfg: Any, ranges: dict[str, tuple[Any, ...]]) -> None:
     """For a Config's ``validate()``: the first field of `ranges` outside its inclusive (low, high)
-    (high None: no upper bound) raises `InvalidConfig` with the range's text (``"> 0 metres"``); a
-    field set to None (its "off" or "the default") passes."""
-    for name, (low, high, valid) in ranges.items():
+    (high None: no upper bound) raises `InvalidConfig` with the range's text (``"> 0 metres"``) and,
+    when the range has a fourth entry, that reason (``(0, 1, "0..1", "a probability")``); NaN lies
+    outside every range; a field set to None (its "off" or "the default") passes."""
+    for name, (low, high, valid, *why) in ranges.items():
         v = getattr(cfg, name)
         if v is not None and not (v >= low and (high is None or v <= high)):
-            raise InvalidConfig(name, v, valid)
+            raise InvalidConfig(name, v, valid, *why)
 
 
 def result_neutral(default: Any = dataclasses.MISSING, *, default_factory: Any = dataclasses.MISSING) -> Any:
@@ -73,15 +74,12 @@ class RunnerConfig:
     ray: dict[str, Any] = result_neutral(default_factory=dict)  # options of the ray backend (plugins/ray_backend)
 
     def validate(self) -> None:
-        if self.success_radius <= 0:
-            raise InvalidConfig("success_radius", self.success_radius, "> 0 (metres)")
-        if self.step_limit is not None and self.step_limit < 1:
-            raise InvalidConfig("step_limit", self.step_limit, ">= 1 or null (the scene record's)")
-        for key in ("workers", "concurrency"):
-            if getattr(self, key) < 1:
-                raise InvalidConfig(key, getattr(self, key), ">= 1")
-        if self.max_fallback_share is not None and not 0.0 <= self.max_fallback_share <= 1.0:
-            raise InvalidConfig("max_fallback_share", self.max_fallback_share, "0..1 or null")
+        check_ranges(self, {
+            "success_radius": (POSITIVE, None, "> 0 (metres)"),
+            "step_limit": (1, None, ">= 1 or null (the scene record's)"),
+            "workers": (1, None, ">= 1"), "concurrency": (1, None, ">= 1"),
+            "max_episode_errors": (1, None, ">= 1 or null (never stop)"),
+            "max_fallback_share": (0, 1, "0..1 or null")})
 
 
 @dataclass
@@ -104,9 +102,8 @@ class DatasetConfig:
             bad = sorted(set(as_list(getattr(self, key))) - set(valid))
             if bad:
                 raise InvalidConfig(key, bad, f"{', '.join(valid)} (one value or a list)")
-        for key in ("limit", "sample"):
-            if getattr(self, key) is not None and getattr(self, key) < 0:
-                raise InvalidConfig(key, getattr(self, key), ">= 0 or null")
+        check_ranges(self, {"limit": (0, None, ">= 0 or null"), "sample": (0, None, ">= 0 or null"),
+                            "sample_seed": (0, None, ">= 0")})
 
 
 def _with_name(cls: type, name: str) -> type:

@@ -211,7 +211,8 @@ def filter_tasks(tasks: Iterable[Task], limit: Optional[int] = None, difficulty:
     from avos_core.interfaces import check_choices
 
     # a run checked these with its config already; a direct caller gets the same checks and messages
-    check_choices(DatasetConfig(limit=limit, difficulty=list(difficulty), category=list(category), sample=sample), "dataset")
+    check_choices(DatasetConfig(limit=limit, difficulty=list(difficulty), category=list(category), sample=sample,
+                                sample_seed=sample_seed), "dataset")
     tasks = list(tasks)
     diffs, cats, scenes, idset = set(difficulty), set(category), set(scene), set(ids)
     out = [

@@ -102,7 +102,8 @@ def test_unreachable_simulator_fails_before_the_run_on_one_line(published, tmp_p
 
 def test_a_ground_truth_segmenter_on_airsim_is_refused_at_start(published, tmp_path):
     out = tmp_path / "run"
-    args = [a for a in airsim_args(0, published.parent, out) if a not in ("agent=random_walk", "~llm", "~segmenter")]
+    # port 1: nothing listens there, and the refusal comes before any connection
+    args = [a for a in airsim_args(1, published.parent, out) if a not in ("agent=random_walk", "~llm", "~segmenter")]
     p = run_avos(*args, "agent=prpsearcher", "llm=offline", "segmenter=gt", tasks=published)
     err = [ln for ln in p.stderr.strip().splitlines() if ln.startswith("avos: error")]
     assert p.returncode == 2 and len(err) == 1, p.stderr

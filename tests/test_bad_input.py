@@ -1,6 +1,6 @@
 """Bad input and faults that used to get through: non-finite and mistyped task fields, empty task
-files and selections, unwritable run dirs, --cfg/--info with component fields, and a planning
-fallback that stopped the UAV."""
+files and selections, unwritable run dirs, --cfg/--info with component fields, out-of-range
+numbers on the command line, and a planning fallback that stopped the UAV."""
 import json
 import shutil
 import subprocess
@@ -150,6 +150,17 @@ def test_cfg_bad_key_is_one_line():
     msg = one_line_error(run_avos("--cfg", "job", "dataset.limt=5"))
     assert "unknown key dataset.limt" in msg and "limit" in msg
 
+
+@pytest.mark.parametrize("args, setting, valid", [
+    (("runner.success_radius=nan",), "runner.success_radius=nan", "> 0 (metres)"),  # NaN passed `<= 0` before
+    (("simulator.seed=-1",), "simulator.seed=-1", ">= 0"),
+    (("agent=fbe", "agent.planner.keep=0"), "agent.planner.keep=0", ">= 1 (clusters)"),  # no frontier was ever kept
+])
+def test_an_out_of_range_number_is_refused_before_any_episode(tmp_path, args, setting, valid):
+    out = tmp_path / "run"
+    msg = one_line_error(run_avos(*args, f"hydra.run.dir={out}", timeout=120))
+    assert msg == f"avos: error: invalid config {setting}; valid: {valid}"
+    assert not (out / "run.json").exists() and not (out / "results.jsonl").exists()
 
 # -- the planning fallback -----------------------------------------------------------------------
 

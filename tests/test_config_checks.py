@@ -3,6 +3,8 @@
 
 - every built-in component with checks: a bad value fails in `validate()` (what the runner calls
   before anything runs) with `InvalidConfig` on one line naming `<node>.<field>` and the valid values;
+- every number of every built-in component (and of the runner, the dataset filters, `runner.ray`)
+  has a range: NaN and -10**9 are refused;
 - through the CLI: exit 2 before any episode, no run.json, no results.jsonl;
 - an AST check that no `__init__` or `reset()` in a plugin raises on a condition made of config
   fields alone (such a check belongs in the Config's `validate()`).
@@ -13,6 +15,7 @@ import ast
 import builtins
 import dataclasses
 import pickle
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +23,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from avos_core import plugins
-from avos_core.config import InvalidConfig, one_of, runner_config, validate
+from avos_core.config import DatasetConfig, InvalidConfig, RunnerConfig, one_of, runner_config, validate
 from avos_core.errors import AvosError
 from avos_core.interfaces import KINDS, check_choices
 
@@ -123,6 +126,56 @@ def test_runner_options_use_the_same_mechanism():
             runner_config(OmegaConf.from_dotlist(over))
         _one_line(str(e.value), "runner", field)
 
+
+# (kind, component, field) -> why that number has no range yet; one line each, keep it empty if you can
+NO_RANGE = {
+    ("llm", "offline", "seed"): "plugins/offline_llm is being changed in another worktree, which adds its seed's range",
+}
+
+
+def _number_fields(cls: type) -> list[tuple[str, type]]:
+    """The int and float fields of a config dataclass (Optional ones too; bool is not int here)."""
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        hint = hints[f.name]
+        types = [t for t in typing.get_args(hint) if t is not type(None)] if typing.get_origin(hint) is typing.Union else [hint]
+        if len(types) == 1 and types[0] in (int, float):
+            out.append((f.name, types[0]))
+    return out
+
+
+def _built_in_configs() -> list[tuple[str, str, str, type]]:
+    """(kind, component, node, Config) of every built-in component, the runner, the dataset filters and `runner.ray`."""
+    from avos_plugins.ray_backend.backend import RayConfig
+
+    plugins.load_plugins()
+    out = [(kind, name, k.path, plugins.get(kind, name).Config) for kind, k in KINDS.items() for name in plugins.names(kind)
+           if plugins.get(kind, name).__module__.startswith(("avos_plugins.", "avos_core."))]
+    return out + [("runner", "runner", "runner", RunnerConfig), ("dataset", "filters", "dataset", DatasetConfig),
+                  ("runner", "ray", "runner.ray", RayConfig)]
+
+
+def test_every_number_of_every_built_in_component_has_a_range():
+    configs = _built_in_configs()
+    seen, accepted = set(), []
+    for kind, name, where, cls in configs:
+        for field, typ in _number_fields(cls):
+            seen.add((kind, name, field))
+            if (kind, name, field) in NO_RANGE:
+                continue
+            for bad in ([float("nan")] if typ is float else []) + [-10**9]:
+                obj = cls()
+                setattr(obj, field, bad)
+                try:
+                    check_choices(obj, where)
+                except InvalidConfig as e:
+                    assert e.field == field and str(e).startswith(f"invalid config {where}.{field}="), str(e)
+                else:
+                    accepted.append(f"{kind} {name}: {where}.{field}={bad}")
+    assert not accepted, "add these to the Config's range table (check_ranges in its validate()): " + "; ".join(accepted)
+    assert set(NO_RANGE) <= seen, f"NO_RANGE names fields that do not exist: {sorted(set(NO_RANGE) - seen)}"
+    assert len(seen) > 150 and set(KINDS) <= {k for k, *_ in configs}, len(seen)  # the walk saw them all
 
 def test_the_mechanism_runs_choices_then_every_validate_of_the_mro_base_first():
     calls = []

@@ -11,7 +11,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from avos_core.config import InvalidConfig, one_of
+from avos_core.config import check_ranges, one_of
 from avos_core.errors import AvosError
 from avos_core.interfaces import Memory, Perceiver, Planner
 from avos_plugins.baselines.frontiers import ActionLattice, Frontier, cluster_frontiers, frontier_mask
@@ -35,8 +35,10 @@ class MapConfig:
     max_candidates: int = 8  # identification candidates: the largest detections of related classes (as PRPSearcher)
 
     def validate(self) -> None:
-        if self.ray_columns < 1:
-            raise InvalidConfig("ray_columns", self.ray_columns, ">= 1")
+        check_ranges(self, {
+            "cell_xy": (0, None, ">= 0 (metres; 0: the scene's x_interval)"),
+            "cell_z": (0, None, ">= 0 (metres; 0: the scene's z_interval)"),
+            "ray_columns": (1, None, ">= 1"), "max_candidates": (0, None, ">= 0 (0: none)")})
 
 
 class MappingPerceiver(Perceiver):
@@ -109,6 +111,9 @@ class NavConfig:
 
     face_travel: bool = True  # turn toward sideways hops so the forward camera sees where the UAV flies
     edge_samples: int = 2  # points checked against known obstacles between two lattice nodes
+
+    def validate(self) -> None:
+        check_ranges(self, {"edge_samples": (0, None, ">= 0 (0: only the nodes)")})
 
 
 class BaselinePlanner(Planner):
@@ -199,6 +204,10 @@ class FrontierConfig(NavConfig):
     keep: int = 5  # keep this many of the largest frontier clusters (PONI: 5)
     min_size: int = 3  # drop frontier clusters with fewer voxels
     replan_every: int = 10  # choose a new frontier after this many steps even if it was not reached
+
+    def validate(self) -> None:
+        check_ranges(self, {"keep": (1, None, ">= 1 (clusters)"), "min_size": (0, None, ">= 0 (voxels)"),
+                            "replan_every": (1, None, ">= 1 (steps)")})
 
 
 class FrontierPlanner(BaselinePlanner):

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avos_core.config import InvalidConfig, one_of
+from avos_core.config import check_ranges, one_of
 from avos_core.interfaces import Memory
 from avos_core.types import Action, Observation, TaskView
 
@@ -33,8 +33,7 @@ class FBEPaperConfig(NavConfig):
     turn: str = one_of("left", ("left", "right"))  # which way to turn at a boundary or obstacle: left or right
 
     def validate(self) -> None:
-        if not 0.0 <= self.vertical_prob <= 1.0:
-            raise InvalidConfig("vertical_prob", self.vertical_prob, "0..1", "a probability")
+        check_ranges(self, {"seed": (0, None, ">= 0"), "vertical_prob": (0, 1, "0..1", "a probability")})
 
 
 class FBEPaperPlanner(BaselinePlanner):

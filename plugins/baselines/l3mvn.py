@@ -12,6 +12,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from avos_plugins.baselines.queries import FrontierScoreQuery
+from avos_core.config import check_ranges
 from avos_core.interfaces import Memory
 from avos_core.types import Observation
 
@@ -26,6 +27,11 @@ class L3MVNConfig(FrontierConfig):
     threshold: float = 0.3  # go to the best-scored frontier when its score reaches this (L3MVN zero-shot: 0.3)
     low_threshold: float = 0.1  # else the nearest frontier scoring at least this
     default_score: float = 0.05  # score of a frontier with no mapped class near it (never asked about)
+
+    def validate(self) -> None:
+        score = ">= 0 (a frontier score is 0..1; above 1: never)"
+        check_ranges(self, {"radius": (0, None, ">= 0 (metres; 0: 2 * step_x)"), "threshold": (0, None, score),
+                            "low_threshold": (0, None, score), "default_score": (0, 1, "0..1, a frontier score")})
 
 
 class L3MVNPlanner(FrontierPlanner):

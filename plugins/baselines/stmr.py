@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from avos_plugins.baselines.queries import MatrixActionQuery
-from avos_core.config import InvalidConfig
+from avos_core.config import check_ranges
 from avos_core.interfaces import Memory
 from avos_nav.geometry import from_level_frame
 from avos_nav.motion import pose_key, predict
@@ -40,13 +40,10 @@ class STMRConfig(NavConfig):
     patience: int = 6  # a landmark listed this many steps without getting a cell nearer is given up (0: never)
 
     def validate(self) -> None:
-        if not 4 <= self.window <= 60:
-            raise InvalidConfig("window", self.window, "4 to 60")
-        for key in ("max_landmarks", "revisit_window", "patience"):
-            if getattr(self, key) < 0:
-                raise InvalidConfig(key, getattr(self, key), ">= 0")
-        if self.visit_radius < 0:
-            raise InvalidConfig("visit_radius", self.visit_radius, ">= 0 (metres)")
+        check_ranges(self, {
+            "window": (4, 60, "4 to 60"), "cell": (0, None, ">= 0 (metres; 0: step_x / 2)"),
+            "max_landmarks": (0, None, ">= 0"), "visit_radius": (0, None, ">= 0 (metres)"),
+            "revisit_window": (0, None, ">= 0"), "patience": (0, None, ">= 0")})
 
 
 class STMRPlanner(BaselinePlanner):

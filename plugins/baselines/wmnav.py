@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from avos_plugins.baselines.queries import DirectionScoreQuery, WMNavPlanQuery
-from avos_core.config import one_of
+from avos_core.config import check_ranges, one_of
 from avos_core.errors import AvosError
 from avos_core.interfaces import Memory, Reasoner
 from avos_plugins.baselines.value import ValueMap
@@ -37,6 +37,9 @@ class CuriosityConfig:
     sectors: int = one_of(3, COLUMN_NAMES)  # the view is cut into this many columns (1 to 5)
     rows: int = one_of(2, ROW_NAMES)  # ... and this many rows (1 to 3); each sector is scored 0-10, rows let the map tell above from below
     init_value: float = 10.0  # curiosity of a voxel never scored (WMNav: high, so unseen space attracts)
+
+    def validate(self) -> None:
+        check_ranges(self, {"init_value": (0, None, ">= 0 (the sector scores are 0..10)")})
 
 
 class CuriosityReasoner(Reasoner):
@@ -95,6 +98,9 @@ class WMNavConfig(NavConfig):
     always_identify: bool = False  # ask the target-identification query every step, not only when the plan says visible
     vertical: bool = True  # also value Go Up / Go Down from the voxels ahead above / below the UAV's level
     commit_steps: int = 2  # after turning toward a direction, fly this many steps forward before choosing again (0: off)
+
+    def validate(self) -> None:
+        check_ranges(self, {"radius": (0, None, ">= 0 (metres; 0: 3 * step_x)"), "commit_steps": (0, None, ">= 0 (0: off)")})
 
 
 DIRECTIONS = ("ahead", "left", "right", "behind", "up", "down")

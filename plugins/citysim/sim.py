@@ -14,7 +14,7 @@ from typing import Optional
 
 import numpy as np
 
-from avos_core.config import InvalidConfig, one_of, result_neutral
+from avos_core.config import check_ranges, one_of, result_neutral
 from avos_core.errors import AvosError
 from avos_core.interfaces import Simulator
 from avos_nav.motion import predict
@@ -41,15 +41,11 @@ class CitySimConfig:
     frame_cache: int = result_neutral(8)  # frames kept for poses flown again (refused moves, turning back); 0: off
 
     def validate(self) -> None:
-        for key in ("width", "height"):
-            if getattr(self, key) < 8:
-                raise InvalidConfig(key, getattr(self, key), ">= 8 (pixels)")
-        if self.clearance < 0:
-            raise InvalidConfig("clearance", self.clearance, ">= 0 (metres)")
-        if self.frame_cache < 0:
-            raise InvalidConfig("frame_cache", self.frame_cache, ">= 0 (0: off)")
-        if self.min_target_pixels < 1:
-            raise InvalidConfig("min_target_pixels", self.min_target_pixels, ">= 1")
+        check_ranges(self, {
+            "width": (8, None, ">= 8 (pixels)"), "height": (8, None, ">= 8 (pixels)"),
+            "min_target_pixels": (1, None, ">= 1"), "clearance": (0, None, ">= 0 (metres)"),
+            "seed": (0, None, ">= 0"), "threads": (0, None, ">= 0 (0: all cores)"),
+            "frame_cache": (0, None, ">= 0 (0: off)")})
 
 
 def task_seed(task: Task, default: int) -> Optional[int]:

@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from avos_core.config import InvalidConfig, one_of, result_neutral
+from avos_core.config import POSITIVE, InvalidConfig, check_ranges, one_of, result_neutral
 from avos_core.errors import AvosError
 from avos_core.hookspecs import hookimpl
 from avos_core.interfaces import Segmenter
@@ -48,14 +48,10 @@ class GroundedSamConfig:
     cache_dir: str = result_neutral("")  # Hugging Face cache; empty: HF_HUB_CACHE, else HF_HOME/hub (~/.cache/huggingface/hub)
 
     def validate(self) -> None:
-        for key in ("box_threshold", "text_threshold"):
-            if not 0.0 <= getattr(self, key) <= 1.0:
-                raise InvalidConfig(key, getattr(self, key), "0..1", "a probability")
-        if not 0.0 < self.nms_iou <= 1.0:
-            raise InvalidConfig("nms_iou", self.nms_iou, "0 < nms_iou <= 1", "an IoU (1.0: no NMS)")
-        for key in ("max_boxes", "sam_batch_size"):
-            if getattr(self, key) < 1:
-                raise InvalidConfig(key, getattr(self, key), ">= 1")
+        check_ranges(self, {
+            "box_threshold": (0, 1, "0..1", "a probability"), "text_threshold": (0, 1, "0..1", "a probability"),
+            "nms_iou": (POSITIVE, 1, "0 < nms_iou <= 1", "an IoU (1.0: no NMS)"),
+            "max_boxes": (1, None, ">= 1"), "sam_batch_size": (1, None, ">= 1")})
         for key in ("detector", "sam"):
             if not getattr(self, key).strip():
                 raise InvalidConfig(key, getattr(self, key), "a hub model id or a local directory")

@@ -35,7 +35,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from avos_core.config import InvalidConfig
+from avos_core.config import POSITIVE, InvalidConfig, check_ranges
 from avos_core.errors import AvosError
 from avos_core.hookspecs import hookimpl
 from avos_core.interfaces import Segmenter
@@ -79,9 +79,10 @@ class GtConfig:
     ignore_classes: list[str] = field(default_factory=lambda: ["ground", "sky"])  # never detected
 
     def validate(self) -> None:
-        for key in ("miss_near", "miss_far", "confusion_near", "confusion_far"):
-            if not 0.0 <= getattr(self, key) <= 1.0:
-                raise InvalidConfig(key, getattr(self, key), "0..1", "a probability")
+        check_ranges(self, {
+            "seed": (0, None, ">= 0"), "min_pixels": (0, None, ">= 0 (pixels)"),
+            "near_distance": (0, None, ">= 0 (metres)"), "far_distance": (POSITIVE, None, "> 0 (metres)"),
+            **{k: (0, 1, "0..1", "a probability") for k in ("miss_near", "miss_far", "confusion_near", "confusion_far")}})
         if self.far_distance <= self.near_distance:
             raise InvalidConfig("far_distance", self.far_distance, f"> near_distance ({self.near_distance})")
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
-from avos_core.config import InvalidConfig, one_of, result_neutral
+from avos_core.config import POSITIVE, InvalidConfig, check_ranges, one_of, result_neutral
 from avos_core.errors import AvosError, BudgetExceeded
 from avos_core.interfaces import LLM
 from avos_core.queries import ParseError, Query
@@ -101,8 +101,15 @@ class LiteLLMConfig:
             raise InvalidConfig("extra", ..., f"litellm.completion arguments other than {', '.join(_FORBIDDEN_EXTRA)}",
                                 f"must not set {', '.join(bad)} (keys come from llm.api_key_env only; "
                                 "retries from llm.max_retries)")
-        if not 1 <= self.jpeg_quality <= 100:
-            raise InvalidConfig("jpeg_quality", self.jpeg_quality, "1..100")
+        seconds, usd = ">= 0 (seconds)", ">= 0 (USD) or null"
+        check_ranges(self, {
+            "temperature": (0, 2, "0..2 (OpenAI's range; a provider may accept less)"),
+            "max_tokens": (1, None, ">= 1"), "image_max_side": (0, None, ">= 0 (pixels; 0: as is)"),
+            "jpeg_quality": (1, 100, "1..100"), "max_reasks": (0, None, ">= 0"),
+            "timeout_s": (POSITIVE, None, "> 0 (seconds)"), "max_retries": (0, None, ">= 0"),
+            "retry_backoff_s": (0, None, seconds), "retry_backoff_max_s": (0, None, seconds),
+            "budget_usd": (0, None, usd), "max_calls": (0, None, ">= 0 or null"),
+            "input_cost_per_token": (0, None, usd), "output_cost_per_token": (0, None, usd)})
 
 
 class LiteLLM(LLM):

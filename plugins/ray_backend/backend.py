@@ -17,6 +17,7 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from avos_core import runner
+from avos_core.config import POSITIVE, check_ranges
 from avos_core.errors import AvosError, InvalidConfig
 from avos_core.interfaces import check_choices
 from avos_core.types import Task
@@ -40,18 +41,10 @@ class RayConfig:
     runtime_env: Optional[Dict[str, Any]] = None  # Ray's runtime_env for the workers (pip, working_dir, env_vars)
 
     def validate(self) -> None:
-        if self.num_cpus <= 0:
-            raise InvalidConfig("num_cpus", self.num_cpus, "> 0")
-        if self.num_gpus < 0:
-            raise InvalidConfig("num_gpus", self.num_gpus, ">= 0")
-        if self.memory_mb is not None and self.memory_mb <= 0:
-            raise InvalidConfig("memory_mb", self.memory_mb, "> 0 or null")
-        if self.connect_timeout_s <= 0:
-            raise InvalidConfig("connect_timeout_s", self.connect_timeout_s, "> 0 (seconds)")
-        if self.max_retries < 0:
-            raise InvalidConfig("max_retries", self.max_retries, ">= 0")
-        if self.object_store_mb < 64:
-            raise InvalidConfig("object_store_mb", self.object_store_mb, ">= 64")
+        check_ranges(self, {
+            "num_cpus": (POSITIVE, None, "> 0"), "num_gpus": (0, None, ">= 0"), "memory_mb": (1, None, "> 0 or null"),
+            "connect_timeout_s": (POSITIVE, None, "> 0 (seconds)"), "max_retries": (0, None, ">= 0"),
+            "object_store_mb": (64, None, ">= 64")})
         if self.address and self.address != "auto" and _host_port(self.address) is None:
             raise InvalidConfig("address", self.address, "empty, auto, host:port or ray://host:port")
 

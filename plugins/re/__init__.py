@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from avos_nav.geometry import backproject, segment_blocked
+from avos_core.config import check_ranges
 from avos_core.hookspecs import hookimpl
 from avos_core.identify import identify_target
 from avos_core.interfaces import Memory, Planner
@@ -28,6 +29,10 @@ class RandomConfig:
     clearance: float = 1.5  # metres kept from any point seen in the current depth image
     depth_stride: int = 8  # back-project every n-th pixel for the obstacle check
     identify: bool = True  # ask the target-identification query each step (needs an llm) and stop on yes
+
+    def validate(self) -> None:
+        check_ranges(self, {"seed": (0, None, ">= 0"), "clearance": (0, None, ">= 0 (metres)"),
+                            "depth_stride": (1, None, ">= 1 (pixels)")})
 
 
 class RandomPlanner(Planner):

@@ -19,7 +19,7 @@ from typing import Any, Optional
 import cv2
 import numpy as np
 
-from avos_core.config import InvalidConfig, result_neutral
+from avos_core.config import InvalidConfig, check_ranges, result_neutral
 from avos_core.interfaces import Memory, Planner
 from avos_core.results import read_results
 from avos_core.types import Action, Decision, Observation, TaskView
@@ -50,15 +50,10 @@ class HumanConfig:
         if self.backend != "local":
             raise InvalidConfig("backend", self.backend, "local", "a person flies in the process that serves the page; "
                                 "set runner.backend=local")
-        if not 0 <= self.port <= 65535:
-            raise InvalidConfig("port", self.port, "0..65535")
+        check_ranges(self, {"port": (0, 65535, "0..65535"), "step_limit": (1, None, ">= 1 or null"),
+                            "claim_timeout_s": (0, None, ">= 0 (seconds)"), "linger_s": (0, None, ">= 0 (seconds)")})
         if not self.host:
             raise InvalidConfig("host", self.host, "an address such as 127.0.0.1")
-        if self.step_limit is not None and self.step_limit < 1:
-            raise InvalidConfig("step_limit", self.step_limit, ">= 1 or null")
-        for key in ("claim_timeout_s", "linger_s"):
-            if getattr(self, key) < 0:
-                raise InvalidConfig(key, getattr(self, key), ">= 0 (seconds)")
 
 
 def jpeg(rgb: np.ndarray, quality: int = 85) -> bytes:

@@ -9,7 +9,7 @@ from typing import Optional
 from pathlib import Path
 
 from avos_core.cachedir import cache_root
-from avos_core.config import DatasetConfig, InvalidConfig, result_neutral
+from avos_core.config import DatasetConfig, check_ranges, result_neutral
 from avos_core.interfaces import Dataset
 from avos_core.tasks import load_task_file
 from avos_core.types import Task
@@ -31,10 +31,8 @@ class CitysimDatasetConfig(DatasetConfig):
     progress: bool = result_neutral(True)  # progress bar while generating
 
     def validate(self) -> None:
-        if self.size < 18:
-            raise InvalidConfig("size", self.size, ">= 18", "every difficulty and category gets a task")
-        if self.workers < 1:
-            raise InvalidConfig("workers", self.workers, ">= 1")
+        check_ranges(self, {"size": (18, None, ">= 18", "every difficulty and category gets a task"),
+                            "seed": (0, None, ">= 0"), "workers": (1, None, ">= 1")})
 
 
 def simulator_digest() -> str:
