@@ -114,7 +114,8 @@ def fresh_cache(root: Path) -> dict:
     real = cache_root()
     root.mkdir(parents=True, exist_ok=True)
     for entry in (real.iterdir() if real.is_dir() else ()):
-        if entry.name != "ocr" and not (root / entry.name).exists():
+        # not the OCR store, nor the real cache's locks and half-written benchmarks (dot names)
+        if entry.name != "ocr" and not entry.name.startswith(".") and not (root / entry.name).exists():
             (root / entry.name).symlink_to(entry)
     return dict(os.environ, LITELLM_LOCAL_MODEL_COST_MAP="True", AVOS_CACHE=str(root))
 

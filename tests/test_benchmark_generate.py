@@ -174,3 +174,23 @@ def test_subset_alone_equals_the_full_benchmarks_subset(cached_file, tmp_path):
     assert sub_file.read_bytes() == (full_dir / sub_file.name).read_bytes()
     for img in (sub_dir / "target_image").rglob("*.png"):
         assert img.read_bytes() == (full_dir / img.relative_to(sub_dir)).read_bytes()
+
+
+def test_a_leftover_partial_link_does_not_stop_generation(tmp_path, monkeypatch):
+    """A copied cache (bench_main_table's links every entry) may hold a link where the half-written
+    folder goes; generation removes the link, not what it points at, and goes on."""
+    from avos_plugins.citysim.benchmark import generate as G
+
+    def fake(size, seed, out, subset_only, workers, progress, scenes):
+        Path(out).mkdir()
+        (Path(out) / "target_information_605.json").write_text("[]")
+
+    monkeypatch.setattr(G, "generate", fake)
+    root, elsewhere = tmp_path / "cache", tmp_path / "elsewhere"
+    root.mkdir()
+    elsewhere.mkdir()
+    (elsewhere / "kept").write_text("x")
+    (root / f".{D.cache_key(2420, True, 0)}.partial").symlink_to(elsewhere)
+    path = D.ensure_generated(2420, True, 0, root, progress=False)
+    assert path.name == "target_information_605.json" and path.parent == root / D.cache_key(2420, True, 0)
+    assert (elsewhere / "kept").exists()

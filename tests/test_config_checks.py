@@ -128,9 +128,7 @@ def test_runner_options_use_the_same_mechanism():
 
 
 # (kind, component, field) -> why that number has no range yet; one line each, keep it empty if you can
-NO_RANGE = {
-    ("llm", "offline", "seed"): "plugins/offline_llm is being changed in another worktree, which adds its seed's range",
-}
+NO_RANGE: dict[tuple[str, str, str], str] = {}
 
 
 def _number_fields(cls: type) -> list[tuple[str, type]]:

@@ -95,7 +95,7 @@ class OfflineConfig:
             "storey_height": (POSITIVE, None, "> 0 metres"), "storey_tolerance": (0, None, ">= 0"),
             **{k: (0, None, ">= 0") for k in ("ocr_min_height", "ocr_per_view", "landmark_per_view")},
             "target_crop": (POSITIVE, 1, "(0, 1], a share of the target image"),
-            "rival_margin": (0, None, ">= 0, a score difference (.inf: off)")})
+            "rival_margin": (0, None, ">= 0, a score difference (.inf: off)"), "seed": (0, None, ">= 0")})
 
 
 class OfflineLLM(LLM):

@@ -78,6 +78,8 @@ def ensure_generated(size: int, subset: bool, seed: int, root: Path, workers: in
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not (out.is_dir() and task_file(out, subset)):
             tmp = root / f".{out.name}.partial"
+            if tmp.is_symlink() or tmp.is_file():  # rmtree refuses a link (a copied cache may hold one)
+                tmp.unlink()
             shutil.rmtree(tmp, ignore_errors=True)
             generate(size=size, seed=seed, out=tmp, subset_only=subset, workers=workers, progress=progress,
                      scenes=scenes or None)
