@@ -63,10 +63,9 @@ def load_scenes(path: Path) -> dict[str, SceneInfo]:
         missing = [k for k in SCENE_KEYS if k not in rec]
         if missing:
             raise AvosError(f"scenes file {path}: record {i} lacks field(s) {', '.join(missing)}")
-        bad = [k for k in SCENE_KEYS if _finite(rec[k]) is None]
-        if bad:
-            raise AvosError(f"scenes file {path}: record {i}: field(s) {', '.join(bad)} must be finite numbers, "
-                            f"got {', '.join(repr(rec[k]) for k in bad)}")
+        problem = scene_record_problem(rec)
+        if problem:
+            raise AvosError(f"scenes file {path}: record {i}: {problem}")
         sid = str(rec.get("scene_id", i + 1))
         try:
             out[sid] = SceneInfo(
@@ -81,6 +80,17 @@ def load_scenes(path: Path) -> dict[str, SceneInfo]:
         except (TypeError, ValueError) as exc:
             raise AvosError(f"scenes file {path}: record {i}: {exc}") from None
     return out
+
+
+def scene_record_problem(rec: dict) -> Optional[str]:
+    """Why a scene record's bounds and steps are unusable (not finite numbers, a step not above 0); None when fine."""
+    bad = [k for k in SCENE_KEYS if _finite(rec[k]) is None]
+    if bad:
+        return f"field(s) {', '.join(bad)} must be finite numbers, got {', '.join(repr(rec[k]) for k in bad)}"
+    flat = [k for k in ("step_x", "step_z") if float(rec[k]) <= 0]
+    if flat:
+        return f"field(s) {', '.join(flat)} must be > 0 (metres), got {', '.join(repr(rec[k]) for k in flat)}"
+    return None
 
 
 def _finite(x: Any) -> Optional[float]:

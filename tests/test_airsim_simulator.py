@@ -157,6 +157,9 @@ def test_scene_without_record_needs_one_in_config(server, tasks):
     assert t.scene.step_x == 5 and t.view().scene == t.scene  # the agent gets the supplied record
     with pytest.raises(AvosError, match="invalid config simulator.scenes.5: lacks step_z; valid: a mapping with"):
         make_sim(server.port, scenes={"5": {k: v for k, v in rec.items() if k != "step_z"}})
+    for bad, why in (({"x_min": float("nan")}, "field\\(s\\) x_min must be finite numbers"), ({"step_x": -5}, "field\\(s\\) step_x must be > 0")):
+        with pytest.raises(AvosError, match=f"invalid config simulator.scenes.5: {why}"):
+            make_sim(server.port, scenes={"5": {**rec, **bad}})
 
 
 def test_out_of_bounds_and_collision_refusals(server, tasks):

@@ -87,6 +87,10 @@ def test_non_finite_scene_record(tmp_path):
     (d / "scenes.json").write_text(json.dumps(scenes))
     with pytest.raises(AvosError, match=r"scenes file .*scenes.json: record 0: field\(s\) x_max must be finite"):
         load_task_file(d / "target_information_605.json")
+    scenes[0]["x_max"], scenes[0]["step_x"] = 10.0, 0  # a zero step would never move the UAV
+    (d / "scenes.json").write_text(json.dumps(scenes))
+    with pytest.raises(AvosError, match=r"scenes file .*scenes.json: record 0: field\(s\) step_x must be > 0"):
+        load_task_file(d / "target_information_605.json")
 
 
 def test_empty_task_file(tmp_path):

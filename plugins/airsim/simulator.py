@@ -26,6 +26,7 @@ from avos_core.errors import AvosError
 from avos_core.frames import (enu_to_ned, enu_yaw_to_ned, flip_yz, flip_yz_quaternion, ned_quaternion, ned_to_enu,
                               ned_yaw_pitch, ned_yaw_to_enu)
 from avos_core.interfaces import Simulator
+from avos_core.tasks import scene_record_problem
 from avos_nav.motion import apply_action
 from avos_core.types import Action, Intrinsics, Observation, Pose, SceneInfo, StepOutcome, Task, normalize_yaw
 
@@ -140,6 +141,9 @@ def _scene_from_record(sid: str, rec: Any) -> tuple[SceneInfo, str]:
     unknown = sorted(set(rec) - known)
     if unknown:
         raise InvalidConfig(where, ..., f"keys {', '.join(sorted(known))}", f"unknown key(s) {', '.join(unknown)}")
+    problem = scene_record_problem(rec)
+    if problem:
+        raise InvalidConfig(where, ..., f"{mapping}, finite numbers, steps > 0", problem)
     frame = str(rec.get("frame", "enu"))
     if frame not in SCENE_FRAMES[1:]:
         raise InvalidConfig(f"{where}.frame", frame, SCENE_FRAMES[1:])
