@@ -32,6 +32,8 @@ def one_of(default: Any, choices: Any, *, affects_results: bool = True) -> Any:
 
 
 POSITIVE = 1e-12  # the low bound of `check_ranges` for a value that must be above 0
+# the `check_ranges` range of a timeout: finite, since a socket's timeout overflows on inf
+TIMEOUT = (POSITIVE, 86400, "> 0 and <= 86400 (seconds)")
 
 
 def check_ranges(cfg: Any, ranges: dict[str, tuple[Any, ...]]) -> None:

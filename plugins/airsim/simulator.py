@@ -21,7 +21,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from avos_core.config import POSITIVE, InvalidConfig, check_ranges, one_of, result_neutral
+from avos_core.config import POSITIVE, TIMEOUT, InvalidConfig, check_ranges, one_of, result_neutral
 from avos_core.errors import AvosError
 from avos_core.frames import (enu_to_ned, enu_yaw_to_ned, flip_yz, flip_yz_quaternion, ned_quaternion, ned_to_enu,
                               ned_yaw_pitch, ned_yaw_to_enu)
@@ -95,13 +95,12 @@ class AirSimConfig:
         for fname, units in self.yaw_units_by_file.items():
             if units not in YAW_UNITS:
                 raise InvalidConfig(f"yaw_units_by_file.{fname}", units, YAW_UNITS)
-        seconds = "> 0 and <= 86400 (seconds)"  # finite: the RPC socket's timeout refuses inf
         check_ranges(self, {
             "port": (1, 65535, "1..65535 (a TCP port)"), "max_depth": (POSITIVE, None, "> 0 (metres)"),
             "collision_wait_s": (0, None, ">= 0 (seconds)"), "settle_s": (0, None, ">= 0 (seconds; 0: no wait)"),
             "target_segmentation_id": (1, 255, "1..255"), "min_target_pixels": (1, None, ">= 1"),
-            "occlusion_tolerance": (0, None, ">= 0 (metres)"), "timeout_s": (POSITIVE, 86400, seconds),
-            "connect_timeout_s": (POSITIVE, 86400, seconds), "segmentation_timeout_s": (POSITIVE, 86400, seconds),
+            "occlusion_tolerance": (0, None, ">= 0 (metres)"), "timeout_s": TIMEOUT,
+            "connect_timeout_s": TIMEOUT, "segmentation_timeout_s": TIMEOUT,
             "reconnect_attempts": (0, None, ">= 0"), "reconnect_backoff_s": (0, None, ">= 0 (seconds)")})
         if len(self.background_rgb) != 3 or not all(0 <= v <= 255 for v in self.background_rgb):
             raise InvalidConfig("background_rgb", self.background_rgb, "three numbers [R, G, B], each 0..255")

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
-from avos_core.config import POSITIVE, InvalidConfig, check_ranges, one_of, result_neutral
+from avos_core.config import TIMEOUT, InvalidConfig, check_ranges, one_of, result_neutral
 from avos_core.errors import AvosError, BudgetExceeded
 from avos_core.interfaces import LLM
 from avos_core.queries import ParseError, Query
@@ -106,7 +106,7 @@ class LiteLLMConfig:
             "temperature": (0, 2, "0..2 (OpenAI's range; a provider may accept less)"),
             "max_tokens": (1, None, ">= 1"), "image_max_side": (0, None, ">= 0 (pixels; 0: as is)"),
             "jpeg_quality": (1, 100, "1..100"), "max_reasks": (0, None, ">= 0"),
-            "timeout_s": (POSITIVE, None, "> 0 (seconds)"), "max_retries": (0, None, ">= 0"),
+            "timeout_s": TIMEOUT, "max_retries": (0, None, ">= 0"),
             "retry_backoff_s": (0, None, seconds), "retry_backoff_max_s": (0, None, seconds),
             "budget_usd": (0, None, usd), "max_calls": (0, None, ">= 0 or null"),
             "input_cost_per_token": (0, None, usd), "output_cost_per_token": (0, None, usd)})

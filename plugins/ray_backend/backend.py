@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from avos_core import runner
-from avos_core.config import POSITIVE, check_ranges
+from avos_core.config import POSITIVE, TIMEOUT, check_ranges
 from avos_core.errors import AvosError, InvalidConfig
 from avos_core.interfaces import check_choices
 from avos_core.types import Task
@@ -43,7 +43,7 @@ class RayConfig:
     def validate(self) -> None:
         check_ranges(self, {
             "num_cpus": (POSITIVE, None, "> 0"), "num_gpus": (0, None, ">= 0"), "memory_mb": (1, None, "> 0 or null"),
-            "connect_timeout_s": (POSITIVE, 86400, "> 0 and <= 86400 (seconds)"), "max_retries": (0, None, ">= 0"),
+            "connect_timeout_s": TIMEOUT, "max_retries": (0, None, ">= 0"),
             "object_store_mb": (64, None, ">= 64")})
         if self.address and self.address != "auto" and _host_port(self.address) is None:
             raise InvalidConfig("address", self.address, "empty, auto, host:port or ray://host:port")
